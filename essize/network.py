@@ -69,7 +69,7 @@ PERIODIC_PASSES = 60  # bisection passes for a cyclic state of charge over a win
 PERIODIC_TOL = 1e-6   # of the capacity: a state of charge this close is periodic
 FIXED_POINT_PASSES = 4   # passes of the fixed point before bisection alone
 MEAN_CYCLES = 20      # cycles averaged where no periodic state of charge exists
-WARM_START_MIN_STEPS = 32  # below this many steps, no further halving for warm starts
+WARM_START_MIN_STEPS = 1024  # below this many steps, no further halving for warm starts
 KINK_V = 0.5          # half-width of the rounded corner of diode and converter laws [V]
 
 
@@ -516,14 +516,17 @@ def _device_currents(model: NetworkModel, v: np.ndarray, p: np.ndarray, n_sub: i
 
 def solve(model: NetworkModel, km: np.ndarray, track: np.ndarray, p_demand_w: np.ndarray,
           *, dt_s: float | None = None, tol_v: float = 1e-6, max_iter: int = 100,
-          t_s: np.ndarray | None = None, e0_j: np.ndarray | None = None) -> NetworkResult:
+          t_s: np.ndarray | None = None, e0_j: np.ndarray | None = None,
+          cache: StepCache | None = None) -> NetworkResult:
     """Solve the network at every time step.
 
     km : train chainages [km] (steps, trains), NaN when out of service;
     track : 0 (up) or 1 (down) per train and step; p_demand_w : pantograph demand [W]
     (> 0 traction, < 0 regeneration before the resistor); dt_s : the step [s], needed with
     storage (its state of charge couples the steps); t_s : times, for messages;
-    e0_j : stored energy of each ESS at the start [J] (default its soc_initial).
+    e0_j : stored energy of each ESS at the start [J] (default its soc_initial);
+    cache : a :class:`StepCache` of these same inputs, kept across calls that differ only
+    in ``e0_j`` (as the passes for a cyclic state of charge do).
 
     Without storage all steps are independent and solved together in chunks. With storage,
     windows of steps are solved together with each ESS's availability (room to charge,
@@ -546,7 +549,8 @@ def solve(model: NetworkModel, km: np.ndarray, track: np.ndarray, p_demand_w: np
         return _expand(_join(parts), full, keep)
     if dt_s is None:
         raise ValueError("dt_s is needed to follow the ESS state of charge")
-    res = _solve_with_storage(model, x, track, p, dt_s, tol_v, max_iter, t_s, e0_j)
+    res = _solve_with_storage(model, x, track, p, dt_s, tol_v, max_iter, t_s, e0_j,
+                              cache or StepCache(len(x)))
     return _expand(_masked(res, on), full, keep)
 
 
@@ -561,19 +565,38 @@ _TRAIN_FIELDS = ("v_train_v", "p_demand_w", "p_train_w", "p_resistor_w", "p_curt
 
 
 def _solve_compact(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
-                   on: np.ndarray, tol_v: float, max_iter: int, offset: int,
-                   t_s: np.ndarray | None) -> NetworkResult:
+                   on: np.ndarray, tol_v: float, max_iter: int, offset: int | np.ndarray,
+                   t_s: np.ndarray | None, caps: np.ndarray | None = None,
+                   v0: np.ndarray | None = None) -> NetworkResult:
     """Solve a chunk with only as many train nodes as the chunk has trains in service at
     once: each step's trains in service come first, the rest are dropped (they draw
     nothing); results are put back in the trains' own columns (NaN voltage, zero power
-    for trains out of service)."""
+    for trains out of service). ``caps``: every ESS's charge and discharge caps (ESS, 2)
+    [W], the same at every step (default their ratings). ``v0``: node voltages to start
+    from (steps, nodes) [V] (NaN for a train out of service), instead of the warm starts
+    of :func:`_two_pass`."""
     n_steps, n_tr = x.shape
     width = int(on.sum(axis=1).max()) if n_tr else 0
+
+    def run(x: np.ndarray, track: np.ndarray, p: np.ndarray,
+            start: np.ndarray | None) -> NetworkResult:
+        if start is None and caps is None:
+            return _two_pass(model, x, track, p, tol_v, max_iter, offset, t_s, caps)
+        stacked = None if caps is None else np.broadcast_to(caps, (n_steps, *caps.shape))
+        if start is not None:
+            start = np.where(np.isfinite(start), start, 0.98 * float(np.min(model.u0_v)))
+        return _solve_chunk(model, x, track, p, tol_v, max_iter, offset, t_s, stacked,
+                            v0=start)
+
     if width == n_tr:
-        return _masked(_two_pass(model, x, track, p, tol_v, max_iter, offset, t_s), on)
+        return _masked(run(x, track, p, v0), on)
     order = np.argsort(~on, axis=1, kind="stable")[:, :width]
     x, track, p = (np.take_along_axis(a, order, axis=1) for a in (x, track, p))
-    res = _two_pass(model, x, track, p, tol_v, max_iter, offset, t_s)
+    if v0 is not None:
+        n_b = model.n_bond
+        v0 = np.concatenate([v0[:, :n_b], np.take_along_axis(v0[:, n_b:], order, axis=1)],
+                            axis=1)
+    res = run(x, track, p, v0)
     fields = {f: getattr(res, f) for f in NetworkResult.__dataclass_fields__}
     rows = np.arange(n_steps)[:, None]
     for f in _TRAIN_FIELDS:
@@ -586,24 +609,25 @@ def _solve_compact(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.
 
 def _two_pass(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
               tol_v: float, max_iter: int, offset: int | np.ndarray,
-              t_s: np.ndarray | None) -> NetworkResult:
+              t_s: np.ndarray | None, caps: np.ndarray | None = None) -> NetworkResult:
     """Solve every other step, then the steps in between starting from the mean of their
     neighbours' solutions (consecutive steps differ little, so these converge in fewer
     iterations); the every-other steps are solved the same way, recursively."""
     n_steps = len(x)
     steps = np.asarray(offset) if np.ndim(offset) else offset + np.arange(n_steps)
+    stacked = None if caps is None else np.broadcast_to(caps, (n_steps, *caps.shape))
     if n_steps < WARM_START_MIN_STEPS:
-        return _solve_chunk(model, x, track, p, tol_v, max_iter, steps, t_s, None)
+        return _solve_chunk(model, x, track, p, tol_v, max_iter, steps, t_s, stacked)
     ev, od = slice(0, None, 2), slice(1, None, 2)
     # the even steps the same way, recursively (every 4th first, then every 2nd, ...)
-    first = _two_pass(model, x[ev], track[ev], p[ev], tol_v, max_iter, steps[ev], t_s)
+    first = _two_pass(model, x[ev], track[ev], p[ev], tol_v, max_iter, steps[ev], t_s, caps)
     v_even = first.v_nodes
     n_odd = len(range(1, n_steps, 2))
     nxt = np.minimum(np.arange(n_odd) + 1, len(v_even) - 1)
     v0 = 0.5 * (v_even[:n_odd] + v_even[nxt])
     v0 = np.where(np.isfinite(v0), v0, 0.98 * float(np.min(model.u0_v)))
     second = _solve_chunk(model, x[od], track[od], p[od], tol_v, max_iter, steps[od], t_s,
-                          None, v0=v0)
+                          None if stacked is None else stacked[od], v0=v0)
     fields = {}
     for f in NetworkResult.__dataclass_fields__:
         a, b = getattr(first, f), getattr(second, f)
@@ -630,9 +654,107 @@ def _stored_after(ess: EssModel, e_j: np.ndarray, p_ess_w: np.ndarray, dt_s: flo
     return e_j + np.cumsum(de, axis=0)
 
 
+class StepCache:
+    """Solutions of the steps of one window with storage, by step and storage
+    availability.
+
+    A step's solution depends only on its trains (positions, tracks, powers) and on each
+    ESS's power caps, not on the stored energy itself (:func:`_device_currents`). The
+    availabilities of the stacks (each ESS side open at its rating, or closed) are
+    patterns; each is solved once for every step of the window (``period`` steps; in a
+    window repeated, step k and k + period are the same), in one batch as the network
+    without storage is (:func:`_solve_compact`), and the stacks of every pass take their
+    rows from there. A closed side changes nothing where it is idle: a pattern's step
+    whose solution with every side open (solved first) has the same ESS currents under
+    the pattern (within ``TOL_A``, the solver's own balance test; the solution is unique)
+    is taken from it, so a pattern costs only the steps where it matters. A saturating
+    step's cut caps are kept by their exact value (:meth:`step`).
+    """
+
+    def __init__(self, period: int) -> None:
+        self.period = max(int(period), 1)
+        self._stacks: dict[bytes, dict[str, np.ndarray]] = {}
+        self._steps: dict[tuple[int, bytes], NetworkResult] = {}
+        self.solved_steps = 0     # steps the solver was asked for (statistics)
+        self.borrowed_steps = 0   # steps taken from the solution with every side open
+
+    def stack(self, model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
+              tol_v: float, max_iter: int, t_s: np.ndarray | None, k: int, end: int,
+              caps: np.ndarray) -> NetworkResult:
+        """Steps k..end-1 with the caps ``caps`` (ESS, 2) [W] at every step."""
+        key = caps.tobytes()
+        if key not in self._stacks:
+            self._fill(model, x, track, p, tol_v, max_iter, t_s, caps)
+        base = np.arange(k, end) % self.period
+        return NetworkResult(**{f: a[base] for f, a in self._stacks[key].items()})
+
+    def _fill(self, model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
+              tol_v: float, max_iter: int, t_s: np.ndarray | None,
+              caps: np.ndarray) -> None:
+        """Every step of the window with the caps ``caps``."""
+        ess = model.ess
+        rows = np.arange(self.period)
+        open_caps = np.stack([ess.p_max_w, ess.p_max_w], axis=-1)
+        fields: dict[str, np.ndarray] | None = None
+        todo = rows
+        if not np.array_equal(caps, open_caps):
+            if open_caps.tobytes() not in self._stacks:
+                self._fill(model, x, track, p, tol_v, max_iter, t_s, open_caps)
+            opened = self._stacks[open_caps.tobytes()]
+            ve = opened["v_ess_v"]
+
+            def current(c: np.ndarray) -> np.ndarray:
+                return (_threshold_device(ve, ess.v_ch, ess.droop_ohm, c[:, 0], -1.0)[0]
+                        + _threshold_device(ve, ess.v_dis, ess.droop_ohm, c[:, 1], 1.0)[0])
+            same = np.all(np.abs(current(caps) - current(open_caps)) <= TOL_A, axis=1)
+            fields = {f: a.copy() for f, a in opened.items()}
+            todo = rows[~same]
+            self.borrowed_steps += int(same.sum())
+        if len(todo):
+            on = track[todo] != IDLE_TRACK
+            # a pattern's steps start from their solution with every side open (the
+            # Newton iteration is then local from the first step), the open pattern itself
+            # from the warm starts of the network without storage
+            start = None if fields is None else np.concatenate(
+                [fields["v_sub_v"], fields["v_ess_v"], fields["v_bond_v"],
+                 fields["v_train_v"]], axis=1)[todo]
+            parts = [_solve_compact(model, x[todo[s:s + CHUNK_STEPS]],
+                                    track[todo[s:s + CHUNK_STEPS]],
+                                    p[todo[s:s + CHUNK_STEPS]], on[s:s + CHUNK_STEPS],
+                                    tol_v, max_iter, todo[s:s + CHUNK_STEPS], t_s, caps,
+                                    None if start is None else start[s:s + CHUNK_STEPS])
+                     for s in range(0, len(todo), CHUNK_STEPS)]
+            res = _join(parts)
+            self.solved_steps += len(todo)
+            if fields is None:
+                fields = {f: getattr(res, f) for f in NetworkResult.__dataclass_fields__}
+            else:
+                for f, a in fields.items():
+                    a[todo] = getattr(res, f)
+        self._stacks[caps.tobytes()] = fields
+
+    def step(self, model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
+             tol_v: float, max_iter: int, t_s: np.ndarray | None, k: int,
+             caps: np.ndarray, v0: np.ndarray | None = None) -> NetworkResult:
+        """Step k alone with the caps ``caps`` (ESS, 2) [W], from the node voltages
+        ``v0`` (1, nodes) [V] (its solution with the stack's caps: close to this one)."""
+        key = (k % self.period, caps.tobytes())
+        res = self._steps.get(key)
+        if res is None:
+            res = self._steps[key] = _solve_chunk(model, x[k:k + 1], track[k:k + 1],
+                                                  p[k:k + 1], tol_v, max_iter, k, t_s,
+                                                  caps[None], v0=v0)
+            self.solved_steps += 1
+        return res
+
+
 def _solve_with_storage(model: NetworkModel, x: np.ndarray, track: np.ndarray,
                         p: np.ndarray, dt_s: float, tol_v: float, max_iter: int,
-                        t_s: np.ndarray | None, e0_j: np.ndarray | None) -> NetworkResult:
+                        t_s: np.ndarray | None, e0_j: np.ndarray | None,
+                        cache: StepCache) -> NetworkResult:
+    """Steps solved in stacks of ``STORAGE_WINDOW`` with each ESS's availability as at
+    the stack's start (see :func:`solve`); every step's solution is taken from ``cache``
+    where it was solved already with the same availability."""
     ess = model.ess
     e = ess.e0_j.copy() if e0_j is None else np.asarray(e0_j, dtype=float).copy()
     slack = 1e-9 * ess.e_max_j
@@ -642,16 +764,14 @@ def _solve_with_storage(model: NetworkModel, x: np.ndarray, track: np.ndarray,
         end = min(k + STORAGE_WINDOW, n_steps)
         caps = np.stack([np.where(e < ess.e_max_j - slack, ess.p_max_w, 0.0),
                          np.where(e > ess.e_min_j + slack, ess.p_max_w, 0.0)], axis=-1)
-        caps = np.broadcast_to(caps, (end - k, *caps.shape))
-        res = _solve_chunk(model, x[k:end], track[k:end], p[k:end], tol_v, max_iter, k, t_s,
-                           caps)
+        res = cache.stack(model, x, track, p, tol_v, max_iter, t_s, k, end, caps)
         after = _stored_after(ess, e, res.p_ess_w, dt_s)
         bad = np.flatnonzero(((after > ess.e_max_j + slack) | (after < ess.e_min_j - slack))
                              .any(axis=1))
         # a storage that started the stack full (or empty) has its charging (discharging)
         # closed for the whole stack: once it has left that bound, the rest of the stack
         # is solved again with it open
-        closed_c, closed_d = caps[0, :, 0] == 0.0, caps[0, :, 1] == 0.0
+        closed_c, closed_d = caps[:, 0] == 0.0, caps[:, 1] == 0.0
         reopen = np.flatnonzero(((closed_c & (after < ess.e_max_j - slack))
                                  | (closed_d & (after > ess.e_min_j + slack))).any(axis=1))
         if len(reopen) and (not len(bad) or reopen[0] < bad[0]):
@@ -671,9 +791,9 @@ def _solve_with_storage(model: NetworkModel, x: np.ndarray, track: np.ndarray,
         room_c = np.maximum(ess.e_max_j - e, 0.0) / (ess.eta_c * dt_s)
         room_d = np.maximum(e - ess.e_min_j, 0.0) * ess.eta_d / dt_s
         cap1 = np.stack([np.minimum(ess.p_max_w, room_c), np.minimum(ess.p_max_w, room_d)],
-                        axis=-1)[None]
-        one = _solve_chunk(model, x[k + j:k + j + 1], track[k + j:k + j + 1],
-                           p[k + j:k + j + 1], tol_v, max_iter, k + j, t_s, cap1)
+                        axis=-1)
+        one = cache.step(model, x, track, p, tol_v, max_iter, t_s, k + j, cap1,
+                         v0=res.v_nodes[j:j + 1])
         parts.append(_with_stored(one, e[None]))
         e = np.clip(_stored_after(ess, e, one.p_ess_w, dt_s)[-1], ess.e_min_j, ess.e_max_j)
         k += j + 1
@@ -1004,7 +1124,7 @@ class NetworkRun:
 
 
 def _cycle_mean(model: NetworkModel, fleet, track: np.ndarray, p: np.ndarray,
-                e0_j: np.ndarray) -> NetworkResult:
+                e0_j: np.ndarray, cache: StepCache) -> NetworkResult:
     """The periodic window repeated ``MEAN_CYCLES`` times from ``e0_j``, each step's
     quantities averaged over the cycles (per-step balances are linear in the powers, so
     they still close; the stored energy's drift over the mean window is at most the
@@ -1012,7 +1132,7 @@ def _cycle_mean(model: NetworkModel, fleet, track: np.ndarray, p: np.ndarray,
     n = len(fleet.t_s)
     tile = (MEAN_CYCLES, *([1] * (fleet.km.ndim - 1)))
     res = solve(model, np.tile(fleet.km, tile), np.tile(track, tile), np.tile(p, tile),
-                dt_s=fleet.dt_s, e0_j=e0_j)
+                dt_s=fleet.dt_s, e0_j=e0_j, cache=cache)
     fields = {}
     for f in NetworkResult.__dataclass_fields__:
         a = getattr(res, f).reshape(MEAN_CYCLES, n, *getattr(res, f).shape[1:])
@@ -1032,7 +1152,10 @@ def simulate_fleet(model: NetworkModel, fleet) -> NetworkRun:
     """
     track = np.where(fleet.direction < 0, 1, 0)
     p = fleet.p_elec_kw * 1e3
-    result = solve(model, fleet.km, track, p, dt_s=fleet.dt_s, t_s=fleet.t_s)
+    # the window's steps by storage availability, shared by every pass below (and by the
+    # window repeated, where no periodic state exists)
+    cache = StepCache(len(fleet.t_s))
+    result = solve(model, fleet.km, track, p, dt_s=fleet.dt_s, t_s=fleet.t_s, cache=cache)
     if fleet.periodic and model.ess is not None and model.ess.cyclic:
         # a periodic window needs a periodic state of charge e0 = F(e0), F the energy the
         # window ends with; F rises with e0 (slope 1 while the storage never fills or
@@ -1067,7 +1190,7 @@ def simulate_fleet(model: NetworkModel, fleet) -> NetworkRun:
             inside = (nxt >= lo) & (nxt <= hi) & (n_pass < FIXED_POINT_PASSES)
             nxt = np.where(inside | (np.abs(gain) <= tol), nxt, 0.5 * (lo + hi))
             result = solve(model, fleet.km, track, p, dt_s=fleet.dt_s, t_s=fleet.t_s,
-                           e0_j=np.clip(nxt, ess.e_min_j, ess.e_max_j))
+                           e0_j=np.clip(nxt, ess.e_min_j, ess.e_max_j), cache=cache)
         else:
             raise ConvergenceError(f"the ESS state of charge did not become periodic over "
                                    f"the {fleet.name} window in {PERIODIC_PASSES} passes")
@@ -1075,6 +1198,6 @@ def simulate_fleet(model: NetworkModel, fleet) -> NetworkRun:
             # no periodic state: the window's end jumps across the start (the storage runs
             # empty or full in it); follow the window repeated, as the line repeats it,
             # and take the mean over cycles
-            result = _cycle_mean(model, fleet, track, p, 0.5 * (lo + hi))
+            result = _cycle_mean(model, fleet, track, p, 0.5 * (lo + hi), cache)
     return NetworkRun(fleet.name, model, fleet.t_s, fleet.dt_s, fleet.km, result,
                       fleet.periodic)

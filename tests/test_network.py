@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 import yaml
 
+from essize import network
 from essize.config import Study, load_study, study_with, validate_study
 from essize.errors import ConfigError, ConvergenceError
 from essize.network import (
@@ -613,6 +614,47 @@ def test_storage_that_ran_empty_discharges_again_once_recharged(sat_model) -> No
         assert v[first] < ess.v_dis[0]          # below its threshold, with energy:
         assert p_e[first] < -1e5                # it discharges
     assert np.sum(p_e < -1e5) >= 3 * 5          # in each of the three drawing blocks
+
+
+def test_storage_steps_reused_by_availability_equal_steps_solved_one_by_one(sat_model
+                                                                          ) -> None:
+    """The storage solver takes a step's solution from the steps solved already with the
+    same availability, or with every side open where the closed side is idle
+    (network.StepCache); stepping one step at a time, each solved afresh from the stored
+    energy the last one left, must give the same run (to the solver's tolerance)."""
+    n = 30
+    p = np.concatenate([np.full(n, 2.5e6), np.full(n, -1e6), np.full(n, 0.3e6),
+                        np.full(n, -1e6), np.full(n, 2.5e6)])[:, None]
+    km, track, dt = np.full_like(p, 0.9), np.zeros_like(p, dtype=int), 0.1
+    ess = sat_model.ess
+    res = solve(sat_model, km, track, p, dt_s=dt, e0_j=ess.e_max_j)   # starting full
+    slack = 1e-9 * ess.e_max_j
+    e = ess.e_max_j.copy()
+    for t in range(len(p)):
+        # the step with each side open while there is room (energy), as the solver does,
+        # again with its power cut to the room where it would overfill (overdraw)
+        caps = np.stack([np.where(e < ess.e_max_j - slack, ess.p_max_w, 0.0),
+                         np.where(e > ess.e_min_j + slack, ess.p_max_w, 0.0)], axis=-1)
+        args = (sat_model, km[t:t + 1] * 1e3, track[t:t + 1], p[t:t + 1], 1e-6, 100, t,
+                None)
+        one = network._solve_chunk(*args, caps[None])
+        pe = one.p_ess_w[0]
+        after = e + np.where(pe > 0, ess.eta_c * pe, pe / ess.eta_d) * dt
+        if np.any((after > ess.e_max_j + slack) | (after < ess.e_min_j - slack)):
+            room_c = np.maximum(ess.e_max_j - e, 0.0) / (ess.eta_c * dt)
+            room_d = np.maximum(e - ess.e_min_j, 0.0) * ess.eta_d / dt
+            cut = np.stack([np.minimum(ess.p_max_w, room_c), np.minimum(ess.p_max_w, room_d)],
+                           axis=-1)
+            one = network._solve_chunk(*args, cut[None])
+        assert res.e_ess_j[t, 0] == pytest.approx(e[0], rel=1e-9, abs=1e-3)
+        np.testing.assert_allclose(res.v_train_v[t], one.v_train_v[0], atol=1e-5)
+        np.testing.assert_allclose(res.p_ess_w[t], one.p_ess_w[0], rtol=1e-7, atol=1e-2)
+        pe = one.p_ess_w[0]
+        e = np.clip(e + np.where(pe > 0, ess.eta_c * pe, pe / ess.eta_d) * dt,
+                    ess.e_min_j, ess.e_max_j)
+    # the run saturated both ways and reopened, so every path of the reuse was taken
+    assert res.e_ess_j[:, 0].max() >= ess.e_max_j[0] * (1 - 1e-9)
+    assert res.e_ess_j[:, 0].min() <= ess.e_min_j[0] * (1 + 1e-9)
 
 
 def test_energy_balance_closes_with_storage(saturating) -> None:

@@ -1,0 +1,93 @@
+"""Benchmark of storage in the network (run as ``python bench/storage.py``).
+
+The example metro (``configs/example-metro.yaml``: every scenario and period) simulated
+without storage and with one ESS of 1 MW / 10 kWh at Mill Lane (cyclic state of charge),
+back to back in one process (``ESSIZE_WORKERS=1``) with the timetable computed first
+(outside the timing). Two controller settings: the sizing's thresholds (the example's
+supply rarely sags to them: the storage idles full most of the time) and a discharge
+threshold of 800 V (it cycles: it empties and refills in most windows, the hard case):
+
+1. the network alone (``essize.sizing.coupling.simulate_runs``), best of ``REPEATS``;
+2. ``essize.profiles.profile`` (what ``essize profile`` computes), once each;
+3. the ratios, with storage to without; the steps the solver was asked for per step of
+   the windows (the rest taken from solutions already found, ``network.StepCache``), and
+   the energy the ESS charged.
+
+Aim (network-consistent sizing issue, item 7): the network with one ESS within 1.5x the
+time of the network without. BLAS is pinned to one thread.
+"""
+
+from __future__ import annotations
+
+import os
+
+from common import ROOT, best_of, machine, pin_one_thread
+
+pin_one_thread()
+os.environ["ESSIZE_WORKERS"] = "1"
+
+import time  # noqa: E402
+
+from essize import network  # noqa: E402
+from essize.config import load_study, study_with  # noqa: E402
+from essize.profiles import candidate_sites, profile, timetable_cached  # noqa: E402
+from essize.sizing import controller_thresholds  # noqa: E402
+from essize.sizing.coupling import simulate_runs  # noqa: E402
+
+REPEATS = 5
+
+
+def with_ess(study, discharge_v=None):
+    charge, discharge, _ = controller_thresholds(study)
+    discharge = discharge if discharge_v is None else discharge_v
+    return study_with(study, {"supply.ess": [{
+        "site": "Mill Lane", "power_kw": 1000.0, "energy_kwh": 10.0,
+        "charge_above_v": charge, "discharge_below_v": discharge}]})
+
+
+def solver_steps(fn):
+    """The steps the storage solver solved and borrowed while ``fn`` ran."""
+    caches = []
+    orig = network.StepCache.__init__
+
+    def init(self, period):
+        orig(self, period)
+        caches.append(self)
+    network.StepCache.__init__ = init
+    try:
+        fn()
+    finally:
+        network.StepCache.__init__ = orig
+    return (sum(c.solved_steps for c in caches), sum(c.borrowed_steps for c in caches),
+            sum(c.period for c in caches))
+
+
+def main() -> None:
+    print(f"essize bench/storage.py on {machine()}")
+    plain = load_study(ROOT / "configs" / "example-metro.yaml")
+    timetable_cached(plain)
+    t_plain, runs = best_of(lambda: simulate_runs(plain), REPEATS)
+    sites = candidate_sites(plain)
+    t0 = time.perf_counter()
+    profile(plain, sites)
+    p_plain = time.perf_counter() - t0
+    print(f"without storage: network ({len(runs)} runs) {t_plain:.2f} s, profile "
+          f"{p_plain:.2f} s")
+    for label, discharge_v in (("the sizing's thresholds", None),
+                               ("discharging below 800 V", 800.0)):
+        stored = with_ess(plain, discharge_v)
+        t_ess, runs_ess = best_of(lambda s=stored: simulate_runs(s), REPEATS)
+        solved, borrowed, steps = solver_steps(lambda s=stored: simulate_runs(s))
+        t0 = time.perf_counter()
+        profile(stored, sites)
+        p_ess = time.perf_counter() - t0
+        charged = sum(float(r.result.p_ess_w.clip(min=0).sum()) * r.dt_s
+                      for r in runs_ess.values()) / 3.6e6
+        print(f"one ESS, {label}: network {t_ess:.2f} s = {t_ess / t_plain:.2f}x (aim "
+              f"1.5x), profile {p_ess:.2f} s = {p_ess / p_plain:.2f}x; steps solved "
+              f"{solved / steps:.2f} per window step (and {borrowed / steps:.2f} "
+              f"borrowed); charged {charged:.1f} kWh over the windows")
+
+
+if __name__ == "__main__":
+    main()
