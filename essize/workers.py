@@ -1,7 +1,8 @@
-"""Network simulations on the local cores.
+"""Network simulations (and the sizing's site programs) on the local cores.
 
 The runs of one study (every load scenario and period) are independent, and the
-network-consistent sizing simulates them many times: :func:`map_runs` spreads them over a
+network-consistent sizing simulates them many times (and solves its sites' programs,
+also independent, at every step): :func:`map_runs` spreads them over a
 pool of forked worker processes, made once per process and reused. A fork is safe only
 from a process with one thread (a fork copies no other thread, and a lock another thread
 held stays locked in the child), so a process with more threads (a Dask worker, a
@@ -84,7 +85,10 @@ def _shutdown() -> None:
 
 
 def _size(item: tuple) -> int:
-    """A run's work: the steps x trains of its fleet (the second argument)."""
+    """A job's work: the steps x trains of a run's fleet (its second argument), or the
+    steps of a site's program (its first, :class:`essize.sizing.SiteData`)."""
     fleet = item[1] if len(item) > 1 else None
     km = getattr(fleet, "km", None)
-    return int(km.size) if km is not None else 0
+    if km is not None:
+        return int(km.size)
+    return int(getattr(item[0], "n_steps", 0)) if item else 0

@@ -567,16 +567,18 @@ def test_storage_that_accumulates_over_many_pulses_equals_linprog() -> None:
     assert ours.energy_kwh[0] > max(s) * 20 / 3600      # more than the largest pulse
 
 
-def test_a_sweep_over_prices_re_solves_the_compiled_programs() -> None:
+def test_a_sweep_over_prices_re_solves_the_compiled_programs(monkeypatch) -> None:
     """Only the economics changed: the network is not simulated again and each site's
     compiled program is re-solved with new parameter values, with the same optimum as a
-    program built afresh."""
+    program built afresh. (Each process keeps its own programs: in one process here.)"""
     import essize.profiles as profiles
     import essize.sizing as sizing
 
+    monkeypatch.setenv("ESSIZE_WORKERS", "1")
     study = small_line(0.3, -10.0)
     first = sizing.size(study, verify=False)
     programs = dict(sizing._PROGRAMS)
+    assert programs
     dearer = study_with(study, {"sizing.energy_price_eur_per_kwh": 0.25,
                                 "sizing.technologies.0.charge_efficiency": 0.9})
     reused = sizing.size(dearer, verify=False)

@@ -349,30 +349,41 @@ class _Loop:
     candidates: list[Coupled]
     log: list[Iteration]
 
-    def solve_all(self, best: Coupled, datas: dict[str, Any], programs: dict[str, Any],
-                  step_kw: float, step_kwh: float, fixed: bool) -> Any:
-        from essize.sizing import AlternativeResult, SiteProgram, _nothing
+    def solve_all(self, best: Coupled, datas: dict[str, Any], step_kw: float,
+                  step_kwh: float) -> tuple[Any, Any]:
+        """Every site's program from ``datas``, solved with its capacities held at the
+        centre's (the model's value there) and within the trust region (the step): the two
+        plans. The sites' programs are independent: built and solved on the local cores."""
+        from essize.sizing import AlternativeResult, _nothing
+        from essize.sizing.program import solve_site
 
         techs = tuple(self.study.sizing.technologies)
         label = f"study {self.study.name or '<study>'}, alternative {self.name}"
-        sols = {}
+        jobs, sites = [], []
         for site, (sub, ess_site) in self.labels.items():
-            data = datas[site]
-            if data.n_steps == 0:
-                sols[site] = _nothing(site, techs)
+            if datas[site].n_steps == 0:
                 continue
-            program = programs.get(site) or SiteProgram(data, techs, demand_charge=False)
-            programs[site] = program
-            bounds = _bounds(best.alternative.sites.get(site), len(techs),
-                             ess_site is not None, sub is not None, step_kw, step_kwh, fixed)
-            sol = sols[site] = program.solve(self.econ, ess_site is not None,
-                                             sub is not None, self.solver,
-                                             f"{label}, site {site}", bounds)
-            self.stats["iterations"] += sol.iterations
-            self.stats["solve_time_s"] += sol.solve_time_s
-            self.stats["problems"] += 1
-        return AlternativeResult(self.name, sols, self.econ,
-                                 thresholds=best.alternative.thresholds)
+            centre = best.alternative.sites.get(site)
+            bounds = [_bounds(centre, len(techs), ess_site is not None, sub is not None,
+                              step_kw, step_kwh, fixed) for fixed in (True, False)]
+            jobs.append((datas[site], techs, False, self.econ, ess_site is not None,
+                         sub is not None, self.solver, f"{label}, site {site}", bounds))
+            sites.append(site)
+        solved = dict(zip(sites, map_runs(solve_site, jobs), strict=True))
+        plans = []
+        for k in range(2):
+            sols = {}
+            for site in self.labels:
+                if site not in solved:
+                    sols[site] = _nothing(site, techs)
+                    continue
+                sol = sols[site] = solved[site][k]
+                self.stats["iterations"] += sol.iterations
+                self.stats["solve_time_s"] += sol.solve_time_s
+                self.stats["problems"] += 1
+            plans.append(AlternativeResult(self.name, sols, self.econ,
+                                           thresholds=best.alternative.thresholds))
+        return plans[0], plans[1]
 
     def run(self, best: Coupled, iterations: int, rho: float = 1.0,
             predict_centre: bool = False) -> Coupled:
@@ -402,10 +413,8 @@ class _Loop:
                                     self.econ.ac_per_dc)
             datas = {site: SiteData.from_windows(site, windows[site], storage=ess is not None)
                      for site, (_, ess) in self.labels.items()}
-            programs: dict[str, Any] = {}
             try:
-                here = self.solve_all(best, datas, programs, step_kw, step_kwh, fixed=True)
-                new = self.solve_all(best, datas, programs, step_kw, step_kwh, fixed=False)
+                here, new = self.solve_all(best, datas, step_kw, step_kwh)
             except SolverError:
                 # a site's program the solver could not bring to optimal (only optimal is
                 # ever used): no step from these data; a smaller trust region instead

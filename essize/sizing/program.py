@@ -67,7 +67,7 @@ import sys
 import time
 import warnings
 from collections import OrderedDict
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -90,13 +90,16 @@ ZERO_KWH = 1e-3
 ZERO_KW = 1e-2
 # settings tried in turn when a solver stops short of optimal (Clarabel can stall at
 # "almost solved" where many planes of the replacement cost meet at E = 0); only an
-# optimal status is ever reported
+# optimal status is ever reported. First Clarabel's defaults with a shorter iterative
+# refinement of its KKT solves (at most 3 rounds, each kept only while it gains 50x; the
+# defaults: 10 rounds while they gain 5x): on the example's programs Clarabel's time
+# halves (16.96 -> 8.89 s) and every size agrees with the defaults' to 5e-14; the
+# tolerances of the optimal status are the same.
 RETRY_OPTIONS: dict[str, tuple[dict[str, Any], ...]] = {
-    "CLARABEL": ({}, {"equilibrate_enable": False},
+    "CLARABEL": ({"iterative_refinement_stop_ratio": 50.0, "iterative_refinement_max_iter": 3},
+                 {}, {"equilibrate_enable": False},
                  {"static_regularization_constant": 1e-7, "max_iter": 500}),
 }
-
-
 
 # --------------------------------------------------------------------------------------
 # Data: one site's netted, compressed windows
@@ -291,7 +294,10 @@ class SiteProgram:
                      shift @ e[:, k] == par["eta_c_h"][k] * (a_s @ c[:, k])
                      - par["inv_eta_d_h"][k] * (a_d @ dis[:, k])]
         wh_s, wh_d = self._wh
-        discharged = wh_d @ dis                                   # MWh/yr per technology
+        # MWh/yr per technology: a variable, so that the replacement's planes below share
+        # one dense row of the constraint matrix (not one each)
+        discharged = cp.Variable(n_k, name="discharged")
+        cons.append(discharged == wh_d @ dis)
         # the energy part's replacement: the largest of its planes (replacement_planes)
         planes = [(cp.Parameter(N_PLANES, name=f"rep_a{k}"),
                    cp.Parameter(N_PLANES, name=f"rep_b{k}")) for k in range(n_k)]
@@ -544,6 +550,15 @@ class SiteSolution:
 
 
 
+def solve_site(data: SiteData, techs: tuple[Technology, ...], demand_charge: bool,
+               econ: Economics, allow_ess: bool, allow_inv: bool, solver: str, label: str,
+               bounds: Sequence[Bounds | None]) -> list[SiteSolution]:
+    """One site's program built and solved once per entry of ``bounds`` (a job for the
+    local cores, :func:`essize.workers.map_runs`: its arguments and results pickle)."""
+    program = SiteProgram(data, techs, demand_charge)
+    return [program.solve(econ, allow_ess, allow_inv, solver, label, b) for b in bounds]
+
+
 _PROGRAMS: OrderedDict[tuple, SiteProgram] = OrderedDict()
 PROGRAM_CACHE_SIZE = 256
 
@@ -563,6 +578,18 @@ def _program(key: tuple, alt: str, own: tuple[str, ...], data: SiteData,
         _PROGRAMS.move_to_end(cache_key)
         program.techs = techs
     return program
+
+
+def solve_cached(data: SiteData, key: tuple, alt: str, own: tuple[str, ...],
+                 techs: tuple[Technology, ...], demand_charge: bool, econ: Economics,
+                 allow_ess: bool, allow_inv: bool, solver: str, label: str
+                 ) -> tuple[SiteSolution, float]:
+    """One site's program from this process's cache (:func:`_program`) solved for one
+    alternative, and the time its building took [s] (a job for the local cores)."""
+    t0 = time.perf_counter()
+    program = _program(key, alt, own, data, techs, demand_charge)
+    build_s = time.perf_counter() - t0
+    return program.solve(econ, allow_ess, allow_inv, solver, label), build_s
 
 
 def _nothing(site: str, techs: tuple[Technology, ...]) -> SiteSolution:

@@ -6,7 +6,6 @@ the loop (:mod:`essize.sizing.coupling`), compared, the best chosen and verified
 from __future__ import annotations
 
 import dataclasses
-import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -28,8 +27,8 @@ from essize.sizing.program import (
     SiteData,
     SiteSolution,
     _nothing,
-    _program,
     profile_windows,
+    solve_cached,
 )
 from essize.sizing.verification import (
     _coupled_verification,
@@ -37,6 +36,7 @@ from essize.sizing.verification import (
     supply_energy,
     verify_sizing,
 )
+from essize.workers import map_runs
 
 BEST_TIE_EUR = 1.0   # alternatives within this of each other a year are a tie [EUR/yr]
 
@@ -226,7 +226,7 @@ def size(study: Study, solver: str = DEFAULT_SOLVER, verify: bool = True,
                                                        dict[str, SiteData]]:
         chosen = sites[sites["site"].isin(own)]
         windows = profile_windows(reattribute(prof, chosen))
-        sols, datas = {}, {}
+        sols, datas, jobs = {}, {}, []
         for site in chosen["site"]:
             allow_ess = site in ess_sites and alt != "reversible"
             allow_inv = site in inv_sites and alt != "ess"
@@ -234,15 +234,18 @@ def size(study: Study, solver: str = DEFAULT_SOLVER, verify: bool = True,
             if data.n_steps == 0:
                 sols[site] = _nothing(site, techs)
                 continue
-            t0 = time.perf_counter()
-            program = _program(key, alt, tuple(own), data, techs, demand_charge)
-            stats["build_time_s"] += time.perf_counter() - t0
-            sol = sols[site] = program.solve(econ, allow_ess, allow_inv, solver,
-                                             f"study {name}, site {site}, alternative {alt}")
+            jobs.append((data, key, alt, tuple(own), techs, demand_charge, econ, allow_ess,
+                         allow_inv, solver, f"study {name}, site {site}, alternative {alt}"))
+        # the sites' programs are independent: on the local cores (each process keeps its
+        # compiled programs for the next study with the same profiles)
+        for (data, *_), (sol, build_s) in zip(jobs, map_runs(solve_cached, jobs),
+                                              strict=True):
+            sols[data.site] = sol
+            stats["build_time_s"] += build_s
             stats["iterations"] += sol.iterations
             stats["solve_time_s"] += sol.solve_time_s
             stats["problems"] += 1
-        return sols, datas
+        return {s: sols[s] for s in chosen["site"]}, datas
 
     for alt in study.sizing.alternatives:
         own = {"none": [], "ess": ess_sites, "reversible": inv_sites,
