@@ -9,6 +9,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from essize.config import validate_study
 from essize.plans import InverterPlan, Plan, evaluate, plan_of
@@ -146,3 +148,29 @@ def test_one_inverter_takes_from_both_sides(line) -> None:
         near_c += float(taken[at_c & ~at_b].sum())
     assert near_b > 0.0
     assert near_c > 0.0
+
+
+@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(energy_cost=st.floats(300.0, 3000.0), power_cost=st.floats(10.0, 100.0),
+       inverter_cost=st.floats(15.0, 150.0), price=st.floats(0.05, 0.25))
+def test_both_is_never_below_ess_or_reversible_whatever_the_costs(
+        energy_cost: float, power_cost: float, inverter_cost: float, price: float) -> None:
+    """Over the costs and prices (hypothesis): ``both``, with the network in the loop, is
+    worth at least the better of ``ess`` and ``reversible`` in the network, with no
+    substitution (its program holds both kinds of device, and it starts from the better
+    plan)."""
+    from essize.sizing import size
+
+    d = small_line_data(network=True)
+    d["sizing"].update(inverter_sites=["S1", "S2"], alternatives=["none", "ess",
+                                                                  "reversible", "both"],
+                       inverter={"cost_eur_per_kw": inverter_cost},
+                       energy_price_eur_per_kwh=price, export_price_eur_per_kwh=price)
+    d["sizing"]["technologies"][0].update(energy_cost_eur_per_kwh=energy_cost,
+                                          power_cost_eur_per_kw=power_cost)
+    result = size(validate_study(d))
+    per = result.verification["alternatives"] if result.verification else {}
+    worth = {a: per[a]["simulated_net_benefit_eur_per_year"] if a in per else
+             result.alternatives[a].net_benefit_eur for a in ("ess", "reversible", "both")}
+    assert worth["both"] >= max(worth["ess"], worth["reversible"]) - 1e-6
+    assert "better than" not in result.alternatives["both"].note
