@@ -664,11 +664,11 @@ class StepCache:
     patterns; each is solved once for every step of the window (``period`` steps; in a
     window repeated, step k and k + period are the same), in one batch as the network
     without storage is (:func:`_solve_compact`), and the stacks of every pass take their
-    rows from there. A closed side changes nothing where it is idle: a pattern's step
-    whose solution with every side open (solved first) has the same ESS currents under
-    the pattern (within ``TOL_A``, the solver's own balance test; the solution is unique)
-    is taken from it, so a pattern costs only the steps where it matters. A saturating
-    step's cut caps are kept by their exact value (:meth:`step`).
+    rows from there. Opening or closing a side changes nothing where it is idle: a
+    pattern's step whose solution under a pattern solved already has the same ESS
+    currents under both (within ``TOL_A``, the solver's own balance test; the solution is
+    unique) is taken from there, so a pattern after the first costs only the steps where
+    it differs. A saturating step's cut caps are kept by their exact value (:meth:`step`).
     """
 
     def __init__(self, period: int) -> None:
@@ -691,30 +691,32 @@ class StepCache:
     def _fill(self, model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
               tol_v: float, max_iter: int, t_s: np.ndarray | None,
               caps: np.ndarray) -> None:
-        """Every step of the window with the caps ``caps``."""
+        """Every step of the window with the caps ``caps``: taken from a pattern solved
+        already where its solution holds for these caps too, the rest solved."""
         ess = model.ess
-        rows = np.arange(self.period)
-        open_caps = np.stack([ess.p_max_w, ess.p_max_w], axis=-1)
+        todo = np.arange(self.period)
         fields: dict[str, np.ndarray] | None = None
-        todo = rows
-        if not np.array_equal(caps, open_caps):
-            if open_caps.tobytes() not in self._stacks:
-                self._fill(model, x, track, p, tol_v, max_iter, t_s, open_caps)
-            opened = self._stacks[open_caps.tobytes()]
-            ve = opened["v_ess_v"]
+        for other, known in self._stacks.items():
+            if not len(todo):
+                break
+            ve = known["v_ess_v"][todo]
+            old = np.frombuffer(other, dtype=caps.dtype).reshape(caps.shape)
 
-            def current(c: np.ndarray) -> np.ndarray:
+            def current(c: np.ndarray, ve: np.ndarray = ve) -> np.ndarray:
                 return (_threshold_device(ve, ess.v_ch, ess.droop_ohm, c[:, 0], -1.0)[0]
                         + _threshold_device(ve, ess.v_dis, ess.droop_ohm, c[:, 1], 1.0)[0])
-            same = np.all(np.abs(current(caps) - current(open_caps)) <= TOL_A, axis=1)
-            fields = {f: a.copy() for f, a in opened.items()}
-            todo = rows[~same]
+            same = np.all(np.abs(current(caps) - current(old)) <= TOL_A, axis=1)
+            if fields is None:
+                fields = {f: a.copy() for f, a in known.items()}
+            else:
+                for f, a in fields.items():
+                    a[todo[same]] = known[f][todo[same]]
             self.borrowed_steps += int(same.sum())
+            todo = todo[~same]
         if len(todo):
             on = track[todo] != IDLE_TRACK
-            # a pattern's steps start from their solution with every side open (the
-            # Newton iteration is then local from the first step), the open pattern itself
-            # from the warm starts of the network without storage
+            # a pattern's steps start from the solution of another (the Newton iteration is
+            # then local from the first step), the first pattern's cold
             start = None if fields is None else np.concatenate(
                 [fields["v_sub_v"], fields["v_ess_v"], fields["v_bond_v"],
                  fields["v_train_v"]], axis=1)[todo]
