@@ -743,9 +743,12 @@ class StepCache:
         key = (k % self.period, caps.tobytes())
         res = self._steps.get(key)
         if res is None:
+            # one step alone: the dense solve costs less per iteration than the chain
+            # elimination's set-up (the same Newton iteration; 5.4 against 9.3 ms a step
+            # on the example, solutions within 1.3e-10 V)
             res = self._steps[key] = _solve_chunk(model, x[k:k + 1], track[k:k + 1],
                                                   p[k:k + 1], tol_v, max_iter, k, t_s,
-                                                  caps[None], v0=v0)
+                                                  caps[None], dense=True, v0=v0)
             self.solved_steps += 1
         return res
 
