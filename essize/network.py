@@ -676,7 +676,7 @@ class StepCache:
         self._stacks: dict[bytes, dict[str, np.ndarray]] = {}
         self._steps: dict[tuple[int, bytes], NetworkResult] = {}
         self.solved_steps = 0     # steps the solver was asked for (statistics)
-        self.borrowed_steps = 0   # steps taken from the solution with every side open
+        self.borrowed_steps = 0   # steps taken from another pattern's solution
 
     def stack(self, model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
               tol_v: float, max_iter: int, t_s: np.ndarray | None, k: int, end: int,
