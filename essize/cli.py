@@ -17,7 +17,7 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
-from essize import __version__
+from essize import __version__, _threads  # noqa: F401  (before NumPy: one BLAS thread)
 from essize.config import (
     Convention,
     Study,
