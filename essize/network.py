@@ -65,6 +65,7 @@ TOL_A = 1e-9          # a node balances when its net current is below this [A]
 CHOPPER_S = 1e4       # droop of a braking chopper regulating at U_max [S] (0.1 mOhm)
 MAX_STEP_V = 100.0    # largest Newton voltage update per iteration [V]
 STORAGE_WINDOW = 256  # steps solved together while no state of charge saturates
+STORAGE_FILL_STEPS = 1024  # steps of one availability solved together (network.StepCache)
 PERIODIC_PASSES = 60  # bisection passes for a cyclic state of charge over a window
 PERIODIC_TOL = 1e-6   # of the capacity: a state of charge this close is periodic
 FIXED_POINT_PASSES = 4   # passes of the fixed point before bisection alone
@@ -572,16 +573,16 @@ def _solve_compact(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.
     once: each step's trains in service come first, the rest are dropped (they draw
     nothing); results are put back in the trains' own columns (NaN voltage, zero power
     for trains out of service). ``caps``: every ESS's charge and discharge caps (ESS, 2)
-    [W], the same at every step (default their ratings). ``v0``: node voltages to start
-    from (steps, nodes) [V] (NaN for a train out of service), instead of the warm starts
-    of :func:`_two_pass`."""
+    [W], the same at every step (default their ratings); ``v0``: node voltages to start
+    from (steps, nodes) [V] (NaN for a train out of service). Without either, the warm
+    starts of :func:`_two_pass`; with storage (``caps``), cold or from ``v0``."""
     n_steps, n_tr = x.shape
     width = int(on.sum(axis=1).max()) if n_tr else 0
 
     def run(x: np.ndarray, track: np.ndarray, p: np.ndarray,
             start: np.ndarray | None) -> NetworkResult:
         if start is None and caps is None:
-            return _two_pass(model, x, track, p, tol_v, max_iter, offset, t_s, caps)
+            return _two_pass(model, x, track, p, tol_v, max_iter, offset, t_s)
         stacked = None if caps is None else np.broadcast_to(caps, (n_steps, *caps.shape))
         if start is not None:
             start = np.where(np.isfinite(start), start, 0.98 * float(np.min(model.u0_v)))
@@ -609,25 +610,24 @@ def _solve_compact(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.
 
 def _two_pass(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
               tol_v: float, max_iter: int, offset: int | np.ndarray,
-              t_s: np.ndarray | None, caps: np.ndarray | None = None) -> NetworkResult:
+              t_s: np.ndarray | None) -> NetworkResult:
     """Solve every other step, then the steps in between starting from the mean of their
     neighbours' solutions (consecutive steps differ little, so these converge in fewer
     iterations); the every-other steps are solved the same way, recursively."""
     n_steps = len(x)
     steps = np.asarray(offset) if np.ndim(offset) else offset + np.arange(n_steps)
-    stacked = None if caps is None else np.broadcast_to(caps, (n_steps, *caps.shape))
     if n_steps < WARM_START_MIN_STEPS:
-        return _solve_chunk(model, x, track, p, tol_v, max_iter, steps, t_s, stacked)
+        return _solve_chunk(model, x, track, p, tol_v, max_iter, steps, t_s, None)
     ev, od = slice(0, None, 2), slice(1, None, 2)
     # the even steps the same way, recursively (every 4th first, then every 2nd, ...)
-    first = _two_pass(model, x[ev], track[ev], p[ev], tol_v, max_iter, steps[ev], t_s, caps)
+    first = _two_pass(model, x[ev], track[ev], p[ev], tol_v, max_iter, steps[ev], t_s)
     v_even = first.v_nodes
     n_odd = len(range(1, n_steps, 2))
     nxt = np.minimum(np.arange(n_odd) + 1, len(v_even) - 1)
     v0 = 0.5 * (v_even[:n_odd] + v_even[nxt])
     v0 = np.where(np.isfinite(v0), v0, 0.98 * float(np.min(model.u0_v)))
     second = _solve_chunk(model, x[od], track[od], p[od], tol_v, max_iter, steps[od], t_s,
-                          None if stacked is None else stacked[od], v0=v0)
+                          None, v0=v0)
     fields = {}
     for f in NetworkResult.__dataclass_fields__:
         a, b = getattr(first, f), getattr(second, f)
@@ -661,7 +661,8 @@ class StepCache:
     A step's solution depends only on its trains (positions, tracks, powers) and on each
     ESS's power caps, not on the stored energy itself (:func:`_device_currents`). The
     availabilities of the stacks (each ESS side open at its rating, or closed) are
-    patterns; each is solved once for every step of the window (``period`` steps; in a
+    patterns; each is solved once for every step it is asked for, in blocks of
+    ``STORAGE_FILL_STEPS`` (a steady-state window is one block: ``period`` steps; in a
     window repeated, step k and k + period are the same), in one batch as the network
     without storage is (:func:`_solve_compact`), and the stacks of every pass take their
     rows from there. Opening or closing a side changes nothing where it is idle: a
@@ -673,7 +674,8 @@ class StepCache:
 
     def __init__(self, period: int) -> None:
         self.period = max(int(period), 1)
-        self._stacks: dict[bytes, dict[str, np.ndarray]] = {}
+        # pattern -> (every field for every step of the period, which steps are solved)
+        self._stacks: dict[bytes, tuple[dict[str, np.ndarray], np.ndarray]] = {}
         self._steps: dict[tuple[int, bytes], NetworkResult] = {}
         self.solved_steps = 0     # steps the solver was asked for (statistics)
         self.borrowed_steps = 0   # steps taken from another pattern's solution
@@ -682,44 +684,52 @@ class StepCache:
               tol_v: float, max_iter: int, t_s: np.ndarray | None, k: int, end: int,
               caps: np.ndarray) -> NetworkResult:
         """Steps k..end-1 with the caps ``caps`` (ESS, 2) [W] at every step."""
-        key = caps.tobytes()
-        if key not in self._stacks:
-            self._fill(model, x, track, p, tol_v, max_iter, t_s, caps)
         base = np.arange(k, end) % self.period
-        return NetworkResult(**{f: a[base] for f, a in self._stacks[key].items()})
+        key = caps.tobytes()
+        entry = self._stacks.get(key)
+        if entry is None or not entry[1][base].all():
+            blocks = np.unique(base // STORAGE_FILL_STEPS)
+            rows = np.concatenate([np.arange(b * STORAGE_FILL_STEPS,
+                                             min((b + 1) * STORAGE_FILL_STEPS, self.period))
+                                   for b in blocks])
+            entry = self._fill(model, x, track, p, tol_v, max_iter, t_s, caps, rows)
+        return NetworkResult(**{f: a[base] for f, a in entry[0].items()})
 
     def _fill(self, model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
-              tol_v: float, max_iter: int, t_s: np.ndarray | None,
-              caps: np.ndarray) -> None:
-        """Every step of the window with the caps ``caps``: taken from a pattern solved
-        already where its solution holds for these caps too, the rest solved."""
+              tol_v: float, max_iter: int, t_s: np.ndarray | None, caps: np.ndarray,
+              rows: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """Steps ``rows`` of the window with the caps ``caps``: taken from a pattern solved
+        there already where its solution holds for these caps too, the rest solved."""
         ess = model.ess
-        todo = np.arange(self.period)
-        fields: dict[str, np.ndarray] | None = None
-        for other, known in self._stacks.items():
-            if not len(todo):
-                break
-            ve = known["v_ess_v"][todo]
+        key = caps.tobytes()
+        entry = self._stacks.get(key)
+        todo = rows if entry is None else rows[~entry[1][rows]]
+        takes: list[tuple[np.ndarray, dict[str, np.ndarray]]] = []
+        warm: dict[str, np.ndarray] | None = None      # a solution at every step to solve
+        for other, (known, done) in self._stacks.items():
+            if other == key or not len(todo):
+                continue
+            have = todo[done[todo]]
+            ve = known["v_ess_v"][have]
             old = np.frombuffer(other, dtype=caps.dtype).reshape(caps.shape)
 
             def current(c: np.ndarray, ve: np.ndarray = ve) -> np.ndarray:
                 return (_threshold_device(ve, ess.v_ch, ess.droop_ohm, c[:, 0], -1.0)[0]
                         + _threshold_device(ve, ess.v_dis, ess.droop_ohm, c[:, 1], 1.0)[0])
             same = np.all(np.abs(current(caps) - current(old)) <= TOL_A, axis=1)
-            if fields is None:
-                fields = {f: a.copy() for f, a in known.items()}
-            else:
-                for f, a in fields.items():
-                    a[todo[same]] = known[f][todo[same]]
-            self.borrowed_steps += int(same.sum())
-            todo = todo[~same]
+            if len(have) == len(todo) and warm is None:
+                warm = known
+            if same.any():
+                takes.append((have[same], known))
+                todo = np.setdiff1d(todo, have[same], assume_unique=True)
+                self.borrowed_steps += int(same.sum())
+        res = None
         if len(todo):
+            # a pattern's steps start from the solution of another where there is one (the
+            # Newton iteration is then local from the first step), else cold
+            start = None if warm is None else NetworkResult(
+                **{f: a[todo] for f, a in warm.items()}).v_nodes
             on = track[todo] != IDLE_TRACK
-            # a pattern's steps start from the solution of another (the Newton iteration is
-            # then local from the first step), the first pattern's cold
-            start = None if fields is None else np.concatenate(
-                [fields["v_sub_v"], fields["v_ess_v"], fields["v_bond_v"],
-                 fields["v_train_v"]], axis=1)[todo]
             parts = [_solve_compact(model, x[todo[s:s + CHUNK_STEPS]],
                                     track[todo[s:s + CHUNK_STEPS]],
                                     p[todo[s:s + CHUNK_STEPS]], on[s:s + CHUNK_STEPS],
@@ -728,12 +738,23 @@ class StepCache:
                      for s in range(0, len(todo), CHUNK_STEPS)]
             res = _join(parts)
             self.solved_steps += len(todo)
-            if fields is None:
-                fields = {f: getattr(res, f) for f in NetworkResult.__dataclass_fields__}
-            else:
-                for f, a in fields.items():
-                    a[todo] = getattr(res, f)
-        self._stacks[caps.tobytes()] = fields
+        if entry is None:
+            like = res if res is not None else NetworkResult(**takes[0][1])
+            entry = ({f: np.zeros((self.period, *getattr(like, f).shape[1:]),
+                                  dtype=getattr(like, f).dtype)
+                      for f in NetworkResult.__dataclass_fields__},
+                     np.zeros(self.period, dtype=bool))
+            self._stacks[key] = entry
+        fields, done = entry
+        for taken, known in takes:
+            for f, a in fields.items():
+                a[taken] = known[f][taken]
+            done[taken] = True
+        if res is not None:
+            for f, a in fields.items():
+                a[todo] = getattr(res, f)
+            done[todo] = True
+        return entry
 
     def step(self, model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
              tol_v: float, max_iter: int, t_s: np.ndarray | None, k: int,
@@ -743,6 +764,8 @@ class StepCache:
         key = (k % self.period, caps.tobytes())
         res = self._steps.get(key)
         if res is None:
+            if v0 is not None:   # a train out of service has no voltage (NaN)
+                v0 = np.where(np.isfinite(v0), v0, 0.98 * float(np.min(model.u0_v)))
             # one step alone: the dense solve costs less per iteration than the chain
             # elimination's set-up (the same Newton iteration; 5.4 against 9.3 ms a step
             # on the example, solutions within 1.3e-10 V)

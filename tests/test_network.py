@@ -657,6 +657,24 @@ def test_storage_steps_reused_by_availability_equal_steps_solved_one_by_one(sat_
     assert res.e_ess_j[:, 0].min() <= ess.e_min_j[0] * (1 + 1e-9)
 
 
+def test_storage_saturating_beside_a_train_out_of_service_has_no_nan(sat_model) -> None:
+    """Regression: a saturating step is solved again alone from its stack's solution,
+    where a train out of service has no voltage (NaN); that NaN started the iteration and
+    the whole step (and every stored energy after it) came out NaN, as in a day-mode run."""
+    n = 30
+    p = np.stack([np.full(n, 2.5e6), np.zeros(n)], axis=1)
+    km = np.stack([np.full(n, 0.9), np.full(n, np.nan)], axis=1)
+    res = solve(sat_model, km, np.zeros_like(p, dtype=int), p, dt_s=0.1)
+    ess = sat_model.ess
+    assert res.e_ess_j[:, 0].min() <= ess.e_min_j[0] * (1 + 1e-9)    # it ran empty
+    for f in ("v_sub_v", "p_sub_w", "p_ess_w", "e_ess_j", "p_loss_w", "p_sub_ac_w"):
+        assert np.isfinite(getattr(res, f)).all(), f
+    assert np.isfinite(res.v_train_v[:, 0]).all()
+    assert np.isnan(res.v_train_v[:, 1]).all()
+    np.testing.assert_array_less(np.abs(balance_residual_w(res)),
+                                 RTOL_SUM * balance_scale_w(res))
+
+
 def test_energy_balance_closes_with_storage(saturating) -> None:
     _m, res, _p, dt = saturating
     np.testing.assert_array_less(np.abs(balance_residual_w(res)),
