@@ -21,7 +21,7 @@ its annualised cost (the sizing's cost model: capital recovery, replacement at c
 cycle life from the *simulated* discharge, O&M) and the resulting net annual benefit, NPV
 and payback, in the keys of ``essize size``. With a demand charge, the fall in each
 substation's metered peak (the highest mean over ``sizing.demand_interval_min``, 15 min by
-default, of its AC power) is valued too.
+default, of its AC power) is valued too, signed (a peak the plan raises costs).
 """
 
 from __future__ import annotations
@@ -236,6 +236,8 @@ class PlanEvaluation:
     energy other trains would have used. All of them are against the network with the
     plan's ESS sites bonded (:func:`bonded_study`); ``bonding_mwh_per_year`` is what that
     bonding alone saves in energy drawn (a cross bond gets it without storage).
+    ``metered_peak_reduction_kw`` is the fall of the substations' metered peaks, summed
+    (0 without a demand charge; negative where the plan raises them).
     """
 
     plan: Plan
@@ -256,6 +258,7 @@ class PlanEvaluation:
     curtailed_reduction_mwh_per_year: float
     bonding_mwh_per_year: float
     discharged_mwh_per_year: dict[str, float]
+    metered_peak_reduction_kw: float = 0.0
     simulated: ProfileResult | None = field(repr=False, default=None)
 
     def to_dict(self) -> dict[str, Any]:
@@ -368,11 +371,14 @@ def evaluate(study: Study, plan: Plan, baseline: ProfileResult | None = None,
         dis_kwh = discharged.get(e.site, 0.0) * 1e3 * e.energy_kwh / site_energy[e.site]
         annualised += (econ.energy_cost(t, e.energy_kwh, dis_kwh)
                        + econ.om_e[t] * e.energy_kwh + econ.a_p[t] * e.power_kw)
-    demand = 0.0
-    if econ.demand_charge > 0:      # the metered peak of each substation, lower with the plan
+    demand = peak_fall = 0.0
+    if econ.demand_charge > 0:
+        # the metered peak of each substation, signed: a plan that raises a substation's
+        # peak (power taken from powering trains is drawn again) pays for it
         interval = study.sizing.demand_interval_min * 60.0
         peak0, peak1 = metered_peaks_kw(base, interval), metered_peaks_kw(with_plan, interval)
-        demand = econ.demand_charge * float(np.sum(np.maximum(peak0 - peak1, 0.0)))
+        peak_fall = float(np.sum(peak0 - peak1))
+        demand = econ.demand_charge * peak_fall
     saving += demand
     net = saving - annualised
     payback = 0.0 if capital <= 0 else (capital / (saving - om) if saving > om else None)
@@ -389,7 +395,8 @@ def evaluate(study: Study, plan: Plan, baseline: ProfileResult | None = None,
                                                   - e1["substation_losses"]),
         curtailed_reduction_mwh_per_year=e0["curtailed"] - e1["curtailed"],
         bonding_mwh_per_year=bonding,
-        discharged_mwh_per_year=discharged, simulated=with_plan if keep else None)
+        discharged_mwh_per_year=discharged, metered_peak_reduction_kw=peak_fall,
+        simulated=with_plan if keep else None)
 
 
 def bonded_study(study: Study, ess_sites: list[str]) -> Study:

@@ -174,3 +174,65 @@ def test_both_is_never_below_ess_or_reversible_whatever_the_costs(
              result.alternatives[a].net_benefit_eur for a in ("ess", "reversible", "both")}
     assert worth["both"] >= max(worth["ess"], worth["reversible"]) - 1e-6
     assert "better than" not in result.alternatives["both"].note
+
+
+def test_joint_program_lowers_each_substations_metered_peak_by_hand() -> None:
+    """The joint program (essize.sizing.joint) by hand: a 900 s window that repeats, two
+    substations drawing 2,000 and 1,000 kW throughout; one site absorbs 500 kW for 100 s
+    (from braking that would be burnt: nothing drawn changes) and may discharge 2,000 kW
+    for 100 s, of which the probe saw 60 % fall on the first substation's draw and 30 %
+    on the second's (the rest is lower losses). Storage free, energy worth nothing, a
+    demand charge of 100 EUR/kW/yr: all that is stored, 0.81 x 500 kW x 100 s, is
+    discharged, and the 15-min metered peaks fall by 0.6 and 0.3 of it over 900 s:
+    27 + 13.5 = 40.5 kW."""
+    import dataclasses
+
+    from essize.sizing import SiteData, SiteProgram
+    from essize.sizing.joint import meter_window, solve_joint
+    from tests.test_sizing import econ, tech
+
+    n = 900
+    absorbed, discharged = np.zeros(n), np.zeros(n)
+    absorbed[:100], discharged[200:300] = 500e3, 2000e3
+    base = np.tile([2000e3, 1000e3], (n, 1))
+    probe = base.copy()
+    probe[200:300] -= np.array([0.6, 0.3]) * 2000e3
+    delta = np.where(discharged > 0, 0.9, 0.0)
+    meter = meter_window(base, probe, absorbed, discharged, delta, 1.0, True)
+    data = SiteData.from_windows("A", [{
+        "scenario": "b", "period": "p", "weight": 1e5, "dt_s": 1.0,
+        "surplus_kw": absorbed / 1e3, "demand_kw": discharged / 1e3,
+        "absorb_factor": np.zeros(n), "discharge_factor": delta}])
+    t = tech()
+    e = dataclasses.replace(econ([t], {"t": 1e-3}, price=0.0), demand_charge=100.0)
+    [(sols, fall_kw)] = solve_joint([SiteProgram(data, (t,), False)], [meter], 900.0, e,
+                                    [(True, False)], [[None]], "CLARABEL", "hand")
+    assert fall_kw == pytest.approx(0.9 * 0.81 * 500.0 * 100.0 / 900.0, rel=1e-6)
+    assert sols["A"].peak_reduction_kw == 0.0          # the substations carry the peaks
+    assert float(sols["A"].discharged_kwh_per_year[0]) == pytest.approx(
+        1e5 * 0.81 * 500.0 * 100.0 / 3600.0, rel=1e-6)
+
+
+@pytest.fixture(scope="module")
+def sized_with_demand_charge(line):
+    from essize.config import study_with
+    from essize.sizing import size
+
+    return size(study_with(line, {"sizing.demand_charge_eur_per_kw_year": 100.0}))
+
+
+@pytest.mark.parametrize("name", ["ess", "both"])
+def test_demand_charge_prediction_agrees_with_the_network(sized, sized_with_demand_charge,
+                                                          name: str) -> None:
+    """With a demand charge on the substations' 15-min metered peaks, the joint program's
+    prediction of the peaks' fall, the saving and the net benefit agree with the network
+    within 5 %; the charge makes the storage worth more (larger, and discharging more)."""
+    v = sized_with_demand_charge.verification["alternatives"][name]
+    assert v["metered_peak_reduction_kw"] > 0.0
+    assert v["predicted_peak_reduction_kw"] == pytest.approx(
+        v["metered_peak_reduction_kw"], rel=CONSISTENT_PCT / 100)
+    assert abs(v["difference_pct"]) <= CONSISTENT_PCT, v
+    assert abs(v["net_benefit_difference_pct"]) <= CONSISTENT_PCT, v
+    with_charge = sized_with_demand_charge.alternatives[name].sites["B"]
+    without = sized.alternatives[name].sites["B"]
+    assert float(with_charge.energy_kwh.sum()) > float(without.energy_kwh.sum())

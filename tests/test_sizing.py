@@ -154,6 +154,43 @@ def test_netting_leaves_no_step_with_both_surplus_and_demand() -> None:
     assert data.netted_kwh_per_year == pytest.approx(2.0 * (1.0 + 3.0))
 
 
+@pytest.mark.parametrize(("interval_s", "expected_kw"), [
+    (900.0, 0.81 * 500.0 * 100.0 / 900.0),     # the whole window is one interval: 45 kW
+    (300.0, 0.81 * 500.0 * 100.0 / 300.0),     # the demand fits in one interval: 135 kW
+])
+def test_demand_charge_acts_on_the_metered_interval_mean(interval_s: float,
+                                                         expected_kw: float) -> None:
+    """A 900 s window that repeats: 500 kW of surplus for 100 s, later 2,000 kW of demand
+    for 100 s. Storage free, energy worth nothing, a demand charge of 100 EUR/kW/yr: all
+    the surplus is stored and discharged into the demand, 0.81 x 500 kW x 100 s. The
+    metered peak is the interval's mean, so it falls by that energy over the interval
+    (900 s: 45 kW; 300 s: 135 kW), not by the 405 kW a 1 s peak would fall."""
+    n = 900
+    s, q = np.zeros(n), np.zeros(n)
+    s[:100], q[200:300] = 500.0, 2000.0
+    data = SiteData.from_windows("A", [{"scenario": "b", "period": "p", "weight": W,
+                                        "dt_s": 1.0, "surplus_kw": s, "demand_kw": q}])
+    t = tech()
+    e = dataclasses.replace(econ([t], {"t": 1e-3}, price=0.0), demand_charge=100.0)
+    sol = SiteProgram(data, (t,), True, interval_s).solve(e, True, False)
+    assert sol.peak_reduction_kw == pytest.approx(expected_kw, rel=RTOL)
+    assert sol.annual_saving_eur(e) == pytest.approx(100.0 * expected_kw, rel=RTOL)
+
+
+def test_metering_intervals_of_a_day_and_of_a_repeating_window() -> None:
+    """Intervals of 4 steps start every step (4 // INTERVAL_PHASES): a day of 6 steps has
+    3 (the last ends at its end), a repeating window of 6 has 6 (they wrap); a window
+    shorter than an interval is its own mean."""
+    from essize.sizing.program import INTERVAL_PHASES, interval_matrix
+
+    assert INTERVAL_PHASES == 4
+    p = np.arange(1.0, 7.0)
+    np.testing.assert_allclose(interval_matrix(6, 4, False) @ p, [2.5, 3.5, 4.5])
+    np.testing.assert_allclose(interval_matrix(6, 4, True) @ p,
+                               [2.5, 3.5, 4.5, 4.0, 3.5, 3.0])
+    np.testing.assert_allclose(interval_matrix(3, 4, True) @ p[:3], [2.0])
+
+
 def test_capital_recovery_factor() -> None:
     # 7 %, 20 years: 0.0943929 (annuity tables); 0 %: 1 / n
     assert crf(0.07, 20) == pytest.approx(0.07 / (1 - 1.07**-20), rel=1e-12)

@@ -5,6 +5,8 @@
 - :mod:`essize.sizing.economics`: capital recovery, discounted replacement, cost data;
 - :mod:`essize.sizing.coupling`: the network in the sizing loop (the plan the program picks
   is the plan the network confirms);
+- :mod:`essize.sizing.joint`: the sites' programs joined by the substations' metered peaks
+  (a demand charge with the network in the loop);
 - :mod:`essize.sizing.verification`: a plan in the network beside its prediction;
 - :mod:`essize.sizing.study`: the alternatives of a study, compared (:func:`size`).
 

@@ -33,6 +33,10 @@ Optimization", 2nd ed., Springer 2006, ch. 4 and 18):
    bounded by the probe's (the trust region: power at most the probe's, energy at most
    the plan's plus ``rho`` x S_E). Its predicted saving is
    sum_t w h (alpha_t (c_t + x_t) + delta_t d_t + eta_inv x_t) [kWh/yr at the AC side].
+   With a demand charge the sites share the substations' metered peaks, which the probe
+   also measures per substation: the sites' programs are then joined into one
+   (:mod:`essize.sizing.joint`) and its predicted saving adds the peaks' fall at the
+   charge.
 4. **Check.** The new plan is simulated as built (:func:`essize.plans.evaluate`: cyclic
    state of charge, its own thresholds) and valued. It is accepted if its simulated net
    benefit is not below the best so far (the first step always: the nearest-site
@@ -69,6 +73,7 @@ from essize.config import Study, scenario_study, study_with
 from essize.errors import ConvergenceError, SolverError
 from essize.network import NetworkModel, NetworkRun, simulate_fleet
 from essize.profiles import ProfileResult, timetable_cached
+from essize.sizing.joint import MeterWindow, meter_window, solve_joint
 from essize.timetable import run_fleet
 from essize.workers import map_runs
 
@@ -214,14 +219,16 @@ def _drawn_w(run: NetworkRun) -> np.ndarray:
 
 def probe_windows(study: Study, base: ProfileResult, runs: dict[str, NetworkRun],
                   labels: dict[str, tuple[str, str]], ac_per_dc: float
-                  ) -> dict[str, list[dict[str, Any]]]:
+                  ) -> tuple[dict[str, list[dict[str, Any]]], list[MeterWindow]]:
     """Every candidate site's windows from a probe's runs, in the form of
     :func:`essize.sizing.profile_windows`: absorbed power as ``surplus_kw``, discharged
-    power as ``demand_kw`` and the step values ``absorb_factor``, ``discharge_factor``.
-    ``labels``: site label -> (the substation of its inverter, the site of its ESS),
-    either None."""
+    power as ``demand_kw`` and the step values ``absorb_factor``, ``discharge_factor``;
+    and the substations' draws and values of the same windows, in the same order
+    (:mod:`essize.sizing.joint`). ``labels``: site label -> (the substation of its
+    inverter, the site of its ESS), either None."""
     subs = [s.name for s in study.supply.substations]
     out: dict[str, list[dict[str, Any]]] = {label: [] for label in labels}
+    meters: list[MeterWindow] = []
     for (scenario, run_key), rows in base.periods.groupby(["scenario", "run"], sort=False):
         b, q = base.runs[run_key], runs[run_key]
         res = q.result
@@ -244,13 +251,17 @@ def probe_windows(study: Study, base: ProfileResult, runs: dict[str, NetworkRun]
                    if q.periodic else [("day", days)])
         flows = {k: (np.where(a > FLOW_EPS_W, a, 0.0), np.where(g > FLOW_EPS_W, g, 0.0))
                  for k, (a, g) in flows.items()}
+        meter = meter_window(b.result.p_sub_ac_w, res.p_sub_ac_w,
+                             sum(f[0] for f in flows.values()),
+                             sum(f[1] for f in flows.values()), delta, q.dt_s, q.periodic)
         for period, weight in weights:
+            meters.append(meter)
             for label, (a_w, g_w) in flows.items():
                 out[label].append({"scenario": scenario, "period": period,
-                                   "weight": weight, "dt_s": q.dt_s,
+                                   "weight": weight, "dt_s": q.dt_s, "periodic": q.periodic,
                                    "surplus_kw": a_w / 1e3, "demand_kw": g_w / 1e3,
                                    "absorb_factor": alpha, "discharge_factor": delta})
-    return out
+    return out, meters
 
 
 def probe_scale(sites: dict[str, Any]) -> float:
@@ -349,12 +360,14 @@ class _Loop:
     candidates: list[Coupled]
     log: list[Iteration]
 
-    def solve_all(self, best: Coupled, datas: dict[str, Any], step_kw: float,
-                  step_kwh: float) -> tuple[Any, Any]:
+    def solve_all(self, best: Coupled, datas: dict[str, Any], meters: list[MeterWindow],
+                  step_kw: float, step_kwh: float) -> tuple[Any, Any]:
         """Every site's program from ``datas``, solved with its capacities held at the
         centre's (the model's value there) and within the trust region (the step): the two
-        plans. The sites' programs are independent: built and solved on the local cores."""
-        from essize.sizing import AlternativeResult, _nothing
+        plans. Without a demand charge the sites' programs are independent: built and
+        solved on the local cores; with one they are joined by the substations' metered
+        peaks (``meters``, :mod:`essize.sizing.joint`) and solved as one."""
+        from essize.sizing import AlternativeResult, SiteProgram, _nothing
         from essize.sizing.program import solve_site
 
         techs = tuple(self.study.sizing.technologies)
@@ -369,7 +382,23 @@ class _Loop:
             jobs.append((datas[site], techs, False, self.econ, ess_site is not None,
                          sub is not None, self.solver, f"{label}, site {site}", bounds))
             sites.append(site)
-        solved = dict(zip(sites, map_runs(solve_site, jobs), strict=True))
+        falls = [0.0, 0.0]
+        joined = self.econ.demand_charge > 0 and bool(jobs) and bool(meters)
+        if joined:
+            programs = [SiteProgram(job[0], techs, False) for job in jobs]
+            joint = solve_joint(programs, meters, self.study.sizing.demand_interval_min
+                                * 60.0, self.econ, [(job[4], job[5]) for job in jobs],
+                                [[job[8][k] for job in jobs] for k in range(2)],
+                                self.solver, label)
+            solved = {site: [joint[k][0][site] for k in range(2)] for site in sites}
+            falls = [joint[k][1] for k in range(2)]
+            for k in range(2):      # one program, solved twice
+                sol = joint[k][0][sites[0]]
+                self.stats["iterations"] += sol.iterations
+                self.stats["solve_time_s"] += sol.solve_time_s
+                self.stats["problems"] += 1
+        else:
+            solved = dict(zip(sites, map_runs(solve_site, jobs), strict=True))
         plans = []
         for k in range(2):
             sols = {}
@@ -378,11 +407,13 @@ class _Loop:
                     sols[site] = _nothing(site, techs)
                     continue
                 sol = sols[site] = solved[site][k]
-                self.stats["iterations"] += sol.iterations
-                self.stats["solve_time_s"] += sol.solve_time_s
-                self.stats["problems"] += 1
+                if not joined:
+                    self.stats["iterations"] += sol.iterations
+                    self.stats["solve_time_s"] += sol.solve_time_s
+                    self.stats["problems"] += 1
             plans.append(AlternativeResult(self.name, sols, self.econ,
-                                           thresholds=best.alternative.thresholds))
+                                           thresholds=best.alternative.thresholds,
+                                           peak_reduction_kw=falls[k]))
         return plans[0], plans[1]
 
     def run(self, best: Coupled, iterations: int, rho: float = 1.0,
@@ -409,12 +440,12 @@ class _Loop:
             probe = probe_study(self.study, inv_probe, ess_probe,
                                 best.alternative.thresholds)
             runs = simulate_runs(probe, cyclic=False)
-            windows = probe_windows(self.study, self.reference, runs, self.labels,
-                                    self.econ.ac_per_dc)
+            windows, meters = probe_windows(self.study, self.reference, runs, self.labels,
+                                            self.econ.ac_per_dc)
             datas = {site: SiteData.from_windows(site, windows[site], storage=ess is not None)
                      for site, (_, ess) in self.labels.items()}
             try:
-                here, new = self.solve_all(best, datas, step_kw, step_kwh)
+                here, new = self.solve_all(best, datas, meters, step_kw, step_kwh)
             except SolverError:
                 # a site's program the solver could not bring to optimal (only optimal is
                 # ever used): no step from these data; a smaller trust region instead

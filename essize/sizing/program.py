@@ -19,7 +19,14 @@ steady state, or a whole service day) repeat w_j times a year (scenario days x p
                c_k,t <= P_k,  d_k,t <= P_k,  x_t <= P_inv,  P_k <= C_k E_k   (C-rate)
                e_k,t+1 = e_k,t + h_t (eta_c,k c_k,t - d_k,t / eta_d,k)  (cyclic per window)
                soc_min,k E_k <= e_k,t <= soc_max,k E_k
-               peak >= q_t - sum_k d_k,t;  all variables >= 0
+               peak >= mean_m(q - sum_k d_k) over every metering interval m
+               all variables >= 0
+
+The demand charge is paid on a metered peak: the highest mean power over a metering
+interval (``sizing.demand_interval_min``, 15 min by default; :func:`interval_matrix`), not
+a 1 s peak. In this nearest-site picture the site's catchment demand stands in for the
+substation's draw; with the network in the loop the substations' own metered peaks are
+held, in the sites' programs joined (:mod:`essize.sizing.joint`).
 
 Energy is valued where it is paid, at the substations' AC side: ``price`` above is the
 energy price times ``ac_per_dc``, the AC energy the baseline network's substations draw per
@@ -84,6 +91,8 @@ from essize.profiles import (
 from essize.sizing.economics import N_PLANES, Economics
 
 DEFAULT_SOLVER = "CLARABEL"
+DEMAND_INTERVAL_S = 900.0  # the demand charge's metering interval by default [s]
+INTERVAL_PHASES = 4        # metering intervals start every this share of one [-]
 OK_STATUSES = (cp.OPTIMAL,)
 # capacities below these are reported as zero (solver round-off at an optimum of zero)
 ZERO_KWH = 1e-3
@@ -111,7 +120,8 @@ class SiteData:
 
     surplus_kw, demand_kw, hours, weight : per kept step [kW], [kW], [h], [1/yr]
     next_step : index of the following step within the same window (cyclic)
-    windows : (scenario, period, first kept step, kept steps, weight, all steps)
+    windows : (scenario, period, first kept step, kept steps, all steps, weight, dt_s,
+        periodic: the window repeats, so that a metering interval may wrap around its end)
     netted_kwh_per_year : energy of min(surplus, demand) removed by netting [kWh/yr]
     absorb_factor, discharge_factor : per kept step, the fall in energy drawn from the
         grid at the substations' AC side per kWh the device absorbs or discharges there
@@ -131,6 +141,7 @@ class SiteData:
     demand_kwh_per_year: float
     absorb_factor: np.ndarray | None = None
     discharge_factor: np.ndarray | None = None
+    step_of: np.ndarray | None = None     # each kept step's index in its window
 
     @property
     def n_steps(self) -> int:
@@ -162,19 +173,21 @@ class SiteData:
             n = int(keep.sum())
             rows.append({"scenario": w["scenario"], "period": w["period"], "first": start,
                          "steps": n, "all_steps": len(s), "weight": w["weight"],
-                         "dt_s": w["dt_s"]})
+                         "dt_s": w["dt_s"], "periodic": bool(w.get("periodic", True))})
             if n:
                 nxt = start + (np.arange(1, n + 1) % n)
                 f_a = np.asarray(w.get("absorb_factor", np.zeros(len(s))), dtype=float)
                 f_d = np.asarray(w.get("discharge_factor", np.ones(len(s))), dtype=float)
                 parts.append((s_net[keep], q_net[keep], np.full(n, h),
-                              np.full(n, float(w["weight"])), nxt, f_a[keep], f_d[keep]))
+                              np.full(n, float(w["weight"])), nxt, f_a[keep], f_d[keep],
+                              np.flatnonzero(keep)))
             start += n
         cat = [np.concatenate([p[i] for p in parts]) if parts else np.zeros(0)
-               for i in range(7)]
+               for i in range(8)]
         return cls(site, cat[0], cat[1], cat[2], cat[3], cat[4].astype(int),
                    pd.DataFrame(rows), netted, total_s, total_q,
-                   cat[5] if factors else None, cat[6] if factors else None)
+                   cat[5] if factors else None, cat[6] if factors else None,
+                   cat[7].astype(int))
 
 
 def profile_windows(prof: ProfileResult) -> dict[str, list[dict[str, Any]]]:
@@ -189,20 +202,67 @@ def profile_windows(prof: ProfileResult) -> dict[str, list[dict[str, Any]]]:
         if run.periodic:
             for row in rows.itertuples():
                 block = mine[mine["period"] == row.period]
-                _add_windows(out, block, scenario, row.period, days * row.scale, run.dt_s)
+                _add_windows(out, block, scenario, row.period, days * row.scale, run.dt_s,
+                             True)
         else:   # a day run: the whole day is one window (it empties overnight anyway)
             block = mine[mine["period"].isin(rows["period"])].drop_duplicates(["site", "t_s"])
-            _add_windows(out, block, scenario, "day", days, run.dt_s)
+            _add_windows(out, block, scenario, "day", days, run.dt_s, False)
     return out
 
 
 def _add_windows(out: dict, block: pd.DataFrame, scenario: str, period: str, weight: float,
-                 dt_s: float) -> None:
+                 dt_s: float, periodic: bool) -> None:
     for site, rows in block.groupby("site", sort=False):
         rows = rows.sort_values("t_s")
         out[str(site)].append({"scenario": scenario, "period": period, "weight": weight,
-                               "dt_s": dt_s, "surplus_kw": rows["surplus_kw"].to_numpy(),
+                               "dt_s": dt_s, "periodic": periodic,
+                               "surplus_kw": rows["surplus_kw"].to_numpy(),
                                "demand_kw": rows["demand_kw"].to_numpy()})
+
+
+def interval_matrix(n_all: int, n: int, periodic: bool) -> sp.csr_matrix:
+    """The (intervals x steps) matrix whose rows take the mean power of a window's metering
+    intervals of ``n`` steps [-]. The meter's clock is not known, so the intervals start
+    every 1 / ``INTERVAL_PHASES`` of an interval; a periodic window's intervals wrap
+    around its end (it repeats), a day's do not (its last interval ends at its end); a
+    window shorter than an interval is its own mean (as :func:`essize.plans.metered_peaks_kw`
+    measures it)."""
+    if n_all <= n:
+        return sp.csr_matrix(np.full((1, max(n_all, 1)), 1.0 / max(n_all, 1))[:, :n_all])
+    stride = max(1, n // INTERVAL_PHASES)
+    starts = np.arange(0, n_all if periodic else n_all - n + 1, stride)
+    if not periodic and starts[-1] != n_all - n:
+        starts = np.append(starts, n_all - n)
+    cols = (starts[:, None] + np.arange(n)[None, :]).ravel() % n_all
+    rows = np.repeat(np.arange(len(starts)), n)
+    return sp.csr_matrix((np.full(len(cols), 1.0 / n), (rows, cols)),
+                         shape=(len(starts), n_all))
+
+
+def window_intervals(d: SiteData, interval_s: float) -> sp.csr_matrix:
+    """The metering intervals of every window of a site, over its kept steps: an
+    (intervals x kept steps) matrix of interval means (:func:`interval_matrix`; a dropped
+    step has no flow and adds nothing to a mean). Intervals without a kept step are left
+    out."""
+    blocks, offset = [], 0
+    rows_all, cols_all, vals_all = [], [], []
+    for w in d.windows.itertuples():
+        if not w.steps:
+            continue
+        n = max(1, round(interval_s / w.dt_s))
+        m = interval_matrix(int(w.all_steps), n, bool(w.periodic))
+        m = m[:, d.step_of[w.first:w.first + w.steps]].tocoo()
+        rows_all.append(m.row + offset)
+        cols_all.append(m.col + w.first)
+        vals_all.append(m.data)
+        offset += m.shape[0]
+        blocks.append(m.shape[0])
+    if not blocks:
+        return sp.csr_matrix((0, d.n_steps))
+    out = sp.csr_matrix((np.concatenate(vals_all), (np.concatenate(rows_all),
+                                                    np.concatenate(cols_all))),
+                        shape=(offset, d.n_steps))
+    return out[np.flatnonzero(out.getnnz(axis=1))]
 
 
 # --------------------------------------------------------------------------------------
@@ -241,6 +301,7 @@ class SiteProgram:
     data: SiteData
     techs: tuple[Technology, ...]
     demand_charge: bool
+    demand_interval_s: float = DEMAND_INTERVAL_S
     problem: cp.Problem = field(init=False, repr=False)
     par: dict[str, cp.Parameter] = field(init=False, repr=False)
     planes: list = field(init=False, repr=False)       # per technology (A, B) parameters
@@ -312,10 +373,20 @@ class SiteProgram:
                                      + f_a @ (cp.sum(c, axis=1) + x))
                      + par["export_value"] * (wh_s @ x))
         objective = cost - value
-        if self.demand_charge:
+        # the metered peak: the highest mean of the catchment's demand over a metering
+        # interval (nearest-site picture; with the network's values the substations' own
+        # peaks are metered, in the joint program of essize.sizing.joint)
+        self._meter = None
+        if len(i_d) and d.absorb_factor is None:
+            m = window_intervals(d, self.demand_interval_s)[:, i_d]
+            self._meter = (m, m @ (d.demand_kw[i_d] / 1e3))
+        if self.demand_charge and self._meter is not None:
             peak = cp.Variable(nonneg=True, name="peak")
-            cons.append(peak >= q_mw - cp.sum(dis, axis=1))
+            m, mean_q = self._meter
+            cons.append(peak >= mean_q - m @ cp.sum(dis, axis=1))
             objective = objective + par["demand_charge"] * peak
+        # each kept step's absorbed and discharged power [MW] (the joint program's terms)
+        self.flows = (cp.sum(c, axis=1) + x, cp.sum(dis, axis=1))
         self.problem = cp.Problem(cp.Minimize(objective), cons)
         self.planes = planes
         self.par = par
@@ -364,12 +435,11 @@ class SiteProgram:
         par["p_min"].value = np.zeros(len(techs))
         par["inv_min"].value = 0.0
 
-    def solve(self, econ: Economics, allow_ess: bool, allow_inv: bool,
-              solver: str = DEFAULT_SOLVER, label: str = "",
-              bounds: Bounds | None = None) -> SiteSolution:
-        """Solve for one alternative; SolverError unless the solver reports optimal.
-        ``bounds``: each technology's energy [kWh] and power [kW] and the inverter [kW]
-        within given ranges (a trust region, :mod:`essize.sizing.coupling`), inside the
+    def prepare(self, econ: Economics, allow_ess: bool, allow_inv: bool,
+                bounds: Bounds | None = None) -> None:
+        """Set the parameters for one alternative (:meth:`set_values`), and ``bounds``:
+        each technology's energy [kWh] and power [kW] and the inverter [kW] within given
+        ranges (a trust region, :mod:`essize.sizing.coupling`), inside the
         alternative's."""
         self.set_values(econ, allow_ess, allow_inv)
         if bounds is not None:
@@ -380,32 +450,22 @@ class SiteProgram:
                 top = np.minimum(par[f"{name}_max"].value, np.asarray(hi) / 1e3)
                 par[f"{name}_max"].value = top
                 par[f"{name}_min"].value = np.minimum(np.asarray(lo) / 1e3, top)
-        t0 = time.perf_counter()
-        for options in RETRY_OPTIONS.get(solver, ({},)):
-            try:
-                with _quiet():
-                    self.problem.solve(solver=solver, **options)
-            except cp.SolverError as exc:
-                raise SolverError(f"{label}: the solver {solver} failed ({exc}); the program "
-                                  f"is always feasible (no investment), so this points at "
-                                  f"badly scaled data: check the costs and prices of the "
-                                  f"sizing block") from None
-            if self.problem.status in OK_STATUSES:
-                break
-        elapsed = time.perf_counter() - t0
-        status = self.problem.status
-        if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
-            raise InfeasibleError(f"{label}: the solver {solver} reports the sizing program "
-                                  f"infeasible ({status}); with no investment it is always "
-                                  f"feasible, so the solver failed: try --solver")
-        if status not in OK_STATUSES:
-            raise SolverError(f"{label}: the solver {solver} ended with status {status!r}, "
-                              f"not optimal (likely cause: costs or prices many orders of "
-                              f"magnitude apart); the result is not reported")
+
+    def solve(self, econ: Economics, allow_ess: bool, allow_inv: bool,
+              solver: str = DEFAULT_SOLVER, label: str = "",
+              bounds: Bounds | None = None) -> SiteSolution:
+        """Solve for one alternative (``bounds``: see :meth:`prepare`); SolverError unless
+        the solver reports optimal."""
+        self.prepare(econ, allow_ess, allow_inv, bounds)
+        status, elapsed = solve_problem(self.problem, solver, label)
         return self._solution(econ, status, elapsed)
 
-    def _solution(self, econ: Economics, status: str, elapsed: float) -> SiteSolution:
-        stats = self.problem.solver_stats
+    def _solution(self, econ: Economics, status: str, elapsed: float,
+                  problem: cp.Problem | None = None) -> SiteSolution:
+        """The solution from the variables' values; ``problem``: the program solved, when
+        this site's is part of a joint one (its statistics; the objective is this
+        site's part)."""
+        stats = (problem or self.problem).solver_stats
         v, d = self.var, self.data
         i_s, i_d = self._index
         wh_s, wh_d = self._wh
@@ -425,19 +485,51 @@ class SiteProgram:
             f_a, f_d = self._factors
             drawn_fall = float(f_d[: len(i_d)] @ dis.sum(axis=1)
                                + f_a[: len(i_s)] @ (chg.sum(axis=1) + x))
-        q = d.demand_kw[i_d]
-        peak_before = float(q.max()) if len(q) else 0.0
-        peak_after = float(np.max(q - dis.sum(axis=1))) if len(q) else 0.0
+        peak_before = peak_after = 0.0
+        if self._meter is not None:           # the metered peak of the catchment [kW]
+            m, mean_q = self._meter
+            peak_before = 1e3 * float(mean_q.max())
+            peak_after = float(np.max(1e3 * mean_q - m @ dis.sum(axis=1)))
         return SiteSolution(
             site=d.site, techs=tuple(t.name for t in self.techs), energy_kwh=e_kwh,
             power_kw=p_kw, inverter_kw=inv_kw, discharged_kwh_per_year=discharged,
             exported_kwh_per_year=exported, taken_kwh_per_year=taken,
             peak_reduction_kw=max(peak_before - peak_after, 0.0),
-            objective_keur=float(self.problem.value), status=status,
+            objective_keur=float(self.problem.objective.value), status=status,
             iterations=int(stats.num_iters or 0),
             solve_time_s=float(stats.solve_time if stats.solve_time is not None
                                else elapsed),
             wall_time_s=elapsed, drawn_fall_kwh_per_year=drawn_fall)
+
+
+def solve_problem(problem: cp.Problem, solver: str, label: str) -> tuple[str, float]:
+    """Solve a sizing program, retrying with ``RETRY_OPTIONS`` while the solver stops
+    short of optimal: its status and the time it took [s]. SolverError (InfeasibleError)
+    unless the solver reports optimal: the programs are always feasible (no investment),
+    so anything else is the solver's failure, never a result."""
+    t0 = time.perf_counter()
+    for options in RETRY_OPTIONS.get(solver, ({},)):
+        try:
+            with _quiet():
+                problem.solve(solver=solver, **options)
+        except cp.SolverError as exc:
+            raise SolverError(f"{label}: the solver {solver} failed ({exc}); the program "
+                              f"is always feasible (no investment), so this points at "
+                              f"badly scaled data: check the costs and prices of the "
+                              f"sizing block") from None
+        if problem.status in OK_STATUSES:
+            break
+    elapsed = time.perf_counter() - t0
+    status = problem.status
+    if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+        raise InfeasibleError(f"{label}: the solver {solver} reports the sizing program "
+                              f"infeasible ({status}); with no investment it is always "
+                              f"feasible, so the solver failed: try --solver")
+    if status not in OK_STATUSES:
+        raise SolverError(f"{label}: the solver {solver} ended with status {status!r}, "
+                          f"not optimal (likely cause: costs or prices many orders of "
+                          f"magnitude apart); the result is not reported")
+    return status, elapsed
 
 
 @contextlib.contextmanager
@@ -564,14 +656,18 @@ PROGRAM_CACHE_SIZE = 256
 
 
 def _program(key: tuple, alt: str, own: tuple[str, ...], data: SiteData,
-             techs: tuple[Technology, ...], demand_charge: bool) -> SiteProgram:
+             techs: tuple[Technology, ...], demand_charge: bool,
+             interval_s: float = DEMAND_INTERVAL_S) -> SiteProgram:
     """The compiled program of a site, reused while the profiles and the structure (the
-    alternative's sites, the number of technologies, a demand charge or not) are the
-    same: a sweep over prices, costs or technology data only sets its parameters."""
-    cache_key = (key, alt, own, data.site, len(techs), demand_charge)
+    alternative's sites, the number of technologies, a demand charge or not and its
+    metering interval) are the same: a sweep over prices, costs or technology data only
+    sets its parameters."""
+    cache_key = (key, alt, own, data.site, len(techs), demand_charge,
+                 interval_s if demand_charge else None)
     program = _PROGRAMS.get(cache_key)
     if program is None:
-        program = _PROGRAMS[cache_key] = SiteProgram(data, techs, demand_charge)
+        program = _PROGRAMS[cache_key] = SiteProgram(data, techs, demand_charge,
+                                                     interval_s)
         while len(_PROGRAMS) > PROGRAM_CACHE_SIZE:
             _PROGRAMS.popitem(last=False)
     else:
@@ -582,12 +678,12 @@ def _program(key: tuple, alt: str, own: tuple[str, ...], data: SiteData,
 
 def solve_cached(data: SiteData, key: tuple, alt: str, own: tuple[str, ...],
                  techs: tuple[Technology, ...], demand_charge: bool, econ: Economics,
-                 allow_ess: bool, allow_inv: bool, solver: str, label: str
-                 ) -> tuple[SiteSolution, float]:
+                 allow_ess: bool, allow_inv: bool, solver: str, label: str,
+                 interval_s: float = DEMAND_INTERVAL_S) -> tuple[SiteSolution, float]:
     """One site's program from this process's cache (:func:`_program`) solved for one
     alternative, and the time its building took [s] (a job for the local cores)."""
     t0 = time.perf_counter()
-    program = _program(key, alt, own, data, techs, demand_charge)
+    program = _program(key, alt, own, data, techs, demand_charge, interval_s)
     build_s = time.perf_counter() - t0
     return program.solve(econ, allow_ess, allow_inv, solver, label), build_s
 

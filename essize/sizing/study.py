@@ -56,6 +56,9 @@ class AlternativeResult:
     # controller thresholds (ESS charge above, ESS discharge below, inverter on) [V]: the
     # sizing's choice with the network in the loop; None: controller_thresholds' defaults
     thresholds: tuple[float, float, float] | None = None
+    # the fall in the substations' metered peaks the network-consistent program predicts,
+    # summed [kW] (essize.sizing.joint; the nearest-site sites carry their own)
+    peak_reduction_kw: float = 0.0
 
     @property
     def capital_eur(self) -> float:
@@ -67,7 +70,8 @@ class AlternativeResult:
 
     @property
     def annual_saving_eur(self) -> float:
-        return sum(s.annual_saving_eur(self.econ) for s in self.sites.values())
+        return (sum(s.annual_saving_eur(self.econ) for s in self.sites.values())
+                + self.econ.demand_charge * self.peak_reduction_kw)
 
     @property
     def om_eur(self) -> float:
@@ -218,6 +222,7 @@ def size(study: Study, solver: str = DEFAULT_SOLVER, verify: bool = True,
                                ac_per_dc=forward_ac / forward_dc if forward_dc > 0 else 1.0)
     techs = tuple(study.sizing.technologies)
     demand_charge = study.sizing.demand_charge_eur_per_kw_year > 0
+    interval_s = study.sizing.demand_interval_min * 60.0
     results: dict[str, dict[str, SiteSolution]] = {}
     site_data: dict[str, dict[str, SiteData]] = {}
     stats = {"name": solver, "status": cp.OPTIMAL, "iterations": 0, "solve_time_s": 0.0,
@@ -235,7 +240,8 @@ def size(study: Study, solver: str = DEFAULT_SOLVER, verify: bool = True,
                 sols[site] = _nothing(site, techs)
                 continue
             jobs.append((data, key, alt, tuple(own), techs, demand_charge, econ, allow_ess,
-                         allow_inv, solver, f"study {name}, site {site}, alternative {alt}"))
+                         allow_inv, solver, f"study {name}, site {site}, alternative {alt}",
+                         interval_s))
         # the sites' programs are independent: on the local cores (each process keeps its
         # compiled programs for the next study with the same profiles)
         for (data, *_), (sol, build_s) in zip(jobs, map_runs(solve_cached, jobs),

@@ -131,5 +131,10 @@ def _verification_row(which: str, alt: AlternativeResult, ev: Any) -> dict[str, 
                 ev.substation_losses_reduction_mwh_per_year,
             "curtailed_reduction_mwh_per_year": ev.curtailed_reduction_mwh_per_year,
             "drawn_reduction_mwh_per_year": ev.drawn_reduction_mwh_per_year,
-            "returned_mwh_per_year": ev.returned_mwh_per_year}
+            "returned_mwh_per_year": ev.returned_mwh_per_year,
+            # the demand charge's base: the fall of the metered peaks (0 without a charge)
+            "predicted_peak_reduction_kw": (alt.peak_reduction_kw + sum(
+                s.peak_reduction_kw for s in alt.sites.values())
+                if alt.econ.demand_charge > 0 else 0.0),
+            "metered_peak_reduction_kw": ev.metered_peak_reduction_kw}
 
