@@ -7,7 +7,10 @@
 - ``inverters100``: inverters at 100 EUR/kW, ``none`` and ``reversible``;
 - ``supercaps``: supercapacitors at 1,500 EUR/kWh, energy at 0.15 EUR/kWh, ``none``,
   ``ess`` and ``both``, both with the network in the loop (``sizing.network_in_loop``; by
-  default only ``reversible`` is).
+  default only ``reversible`` is);
+- ``demand100``: the sourced case with a demand charge of 100 EUR/kW/yr on each
+  substation's 15-min metered peak (an illustrative tariff, not a default: the example
+  has none), so that the sites' programs are joined (:mod:`essize.sizing.joint`).
 
 Prints per case the wall time of the whole sizing (the example's baseline network
 simulated first, outside the timing, as a sweep has it cached), and per investing
@@ -36,6 +39,7 @@ CASES = {
                   "sizing.export_price_eur_per_kwh": 0.15,
                   "sizing.alternatives": ["none", "ess", "both"],
                   "sizing.network_in_loop": ["ess", "both"]},
+    "demand100": {"sizing.demand_charge_eur_per_kw_year": 100.0},
 }
 
 
@@ -59,6 +63,9 @@ def run(name: str) -> None:
               f"predicted {v['predicted_net_benefit_eur_per_year']:9,.0f}, simulated "
               f"{v['simulated_net_benefit_eur_per_year']:9,.0f} EUR/yr "
               f"({v['net_benefit_difference_pct']:+.1f} %); {v['iterations']} iterations")
+        if result.study.sizing.demand_charge_eur_per_kw_year > 0:
+            print(f"      metered peaks' fall: predicted {v['predicted_peak_reduction_kw']:.1f}"
+                  f" kW, simulated {v['metered_peak_reduction_kw']:.1f} kW")
         thr = result.to_dict()["alternatives"][alt]["thresholds"]
         print("      thresholds: " + ", ".join(f"{k} {v:.1f}" for k, v in thr.items()))
         sites = result.alternatives[alt].sites

@@ -236,3 +236,27 @@ def test_demand_charge_prediction_agrees_with_the_network(sized, sized_with_dema
     with_charge = sized_with_demand_charge.alternatives[name].sites["B"]
     without = sized.alternatives[name].sites["B"]
     assert float(with_charge.energy_kwh.sum()) > float(without.energy_kwh.sum())
+
+
+def test_an_inverter_in_the_loop_takes_what_its_controller_takes() -> None:
+    """An inverter takes all it is offered up to its rating, even where that is worth less
+    than nothing (here every kWh: taken from powering trains, alpha = -1, exported at
+    half the price). Offered 100, 300 and 500 kW in a trust region of 200-400 kW, the
+    program's intake is floored at the secant of min(a, P): all of 100 kW, P of 500 kW,
+    and 0.5 P + 100 kW of 300 kW. The cheapest rating, 200 kW, then takes 100 + 200 +
+    200 kW (without the floor it would take nothing)."""
+    from essize.sizing import Bounds, SiteData, SiteProgram
+    from tests.test_sizing import econ, tech
+
+    a = np.array([100.0, 300.0, 500.0])
+    data = SiteData.from_windows("S1", [{
+        "scenario": "b", "period": "p", "weight": 3600.0, "dt_s": 1.0, "surplus_kw": a,
+        "demand_kw": np.zeros(3), "absorb_factor": np.full(3, -1.0),
+        "discharge_factor": np.ones(3)}], storage=False)
+    t = tech()
+    e = econ([t], price=0.1, export=0.05)
+    zero = np.zeros(1)
+    sol = SiteProgram(data, (t,), False).solve(
+        e, False, True, bounds=Bounds(zero, zero, zero, zero, 200.0, 400.0))
+    assert sol.inverter_kw == pytest.approx(200.0, rel=1e-6)
+    assert sol.taken_kwh_per_year == pytest.approx(100.0 + 200.0 + 200.0, rel=1e-6)

@@ -14,12 +14,16 @@ Optimization", 2nd ed., Springer 2006, ch. 4 and 18):
 
 1. **Probe.** The current plan, with every candidate site of the alternative given
    ``rho`` x S more power (S: :func:`probe_scale`, at least ``MIN_PROBE_KW``) and every
-   ESS given unlimited energy (``PROBE_ENERGY_KWH``, starting half full, no cyclic
-   state of charge, so it never fills or empties), is simulated in every load scenario and
-   period at the sizing's controller thresholds. Per step t and site i it gives what the
-   site absorbs, a_it (inverter intake, ESS charge) and discharges, g_it: the site's
-   receptivity and acceptance with the other devices in place, the reach and the losses
-   of every path and the voltage limits included.
+   ESS ``rho`` x S_E more energy (S_E = S x ``PROBE_SECONDS``; the first technology's
+   state-of-charge window, the state of charge cyclic as built), is simulated in every
+   load scenario and period at the plan's controller thresholds. Per step t and site i it
+   gives what the site absorbs, a_it (inverter intake, ESS charge) and discharges, g_it:
+   the site's receptivity and acceptance with the other devices in place, the reach and
+   the losses of every path and the voltage limits included, and what the controllers
+   do with a little more of each device, an ESS running full or empty included. (A probe
+   of unlimited energy, which never fills or empties, let the program schedule storage as
+   no threshold controller does: on the example's supercapacitor case its plans came out
+   22 % below their prediction in energy, 58 % in net benefit.)
 2. **Values.** Against the network without devices, each step's fall in energy drawn
    from the grid at the substations' AC side, dD_t, is shared among the step's flows:
    dD_t = alpha_t sum_i a_it + delta_t sum_i g_it (:func:`step_factors`). A kWh absorbed
@@ -30,8 +34,12 @@ Optimization", 2nd ed., Springer 2006, ch. 4 and 18):
    efficiency, exactly.
 3. **Program.** Each site's program (:class:`essize.sizing.SiteProgram`) is solved with
    a_it as its surplus, g_it as its demand and those values per step; its capacities are
-   bounded by the probe's (the trust region: power at most the probe's, energy at most
-   the plan's plus ``rho`` x S_E). Its predicted saving is
+   bounded by the probe's (the trust region: power and energy at most the probe's). An
+   inverter's controller takes all it is offered up to its rating, so its intake is
+   floored at the secant of min(a_it, P) over the trust region
+   (:meth:`essize.sizing.SiteProgram.prepare`): the program cannot decline intake worth
+   less than nothing (taken from powering trains, or raising a metered peak) that the
+   inverter would take. Its predicted saving is
    sum_t w h (alpha_t (c_t + x_t) + delta_t d_t + eta_inv x_t) [kWh/yr at the AC side].
    With a demand charge the sites share the substations' metered peaks, which the probe
    also measures per substation: the sites' programs are then joined into one
@@ -40,9 +48,12 @@ Optimization", 2nd ed., Springer 2006, ch. 4 and 18):
 4. **Check.** The new plan is simulated as built (:func:`essize.plans.evaluate`: cyclic
    state of charge, its own thresholds) and valued. It is accepted if its simulated net
    benefit is not below the best so far (the first step always: the nearest-site
-   start is no network prediction); otherwise ``rho`` halves. The loop ends when the
-   accepted plan's predicted and simulated saving and net benefit agree within
-   ``AGREE_PCT`` or after ``MAX_ITERATIONS``; ``rho`` halves after every step, so the
+   start is no network prediction); otherwise ``rho`` halves. Each step also values the
+   best plan in its new linearisation (the program with the plan's capacities held): a
+   fresh prediction of it, from a probe nearer to it as ``rho`` shrinks. The loop ends
+   when a plan within ``CHOOSE_PCT`` of the best simulated one has predicted and simulated
+   saving and net benefit within ``AGREE_PCT`` and no step gains, or after
+   ``MAX_ITERATIONS``; ``rho`` shrinks where the model's gain is not borne out, so the
    probe tends to the plan and the linearisation to its simulation.
 
 5. **Thresholds.** The controller settings are outputs: once the sizes settle, the
@@ -77,9 +88,9 @@ from essize.sizing.joint import MeterWindow, meter_window, solve_joint
 from essize.timetable import run_fleet
 from essize.workers import map_runs
 
-PROBE_ENERGY_KWH = 1e5     # a probe's storage: never fills or empties in a window [kWh]
+PROBE_ENERGY_KWH = 1e5     # an unlimited probe's storage (probe_study without energies) [kWh]
 MIN_PROBE_KW = 200.0       # the least probe power at a site [kW]
-PROBE_SECONDS = 30.0       # the energy trust region: S_E = S x this [s]
+PROBE_SECONDS = 30.0       # the energy step of the probe and trust region: S_E = S x this [s]
 MAX_ITERATIONS = 8
 AGREE_PCT = 3.0            # predicted and simulated agree within this [%]
 CHOOSE_PCT = 1.0           # an agreeing plan this close to the best simulated one wins [%]
@@ -166,11 +177,13 @@ def simulate_runs(study: Study, cyclic: bool = True) -> dict[str, NetworkRun]:
 
 
 def probe_study(study: Study, inverters: dict[str, float], ess: dict[str, float],
-                thresholds: tuple[float, float, float] | None = None) -> Study:
+                thresholds: tuple[float, float, float] | None = None,
+                energies: dict[str, float] | None = None) -> Study:
     """The study with a probe: an inverter of the given rating [kW] at each substation of
-    ``inverters`` and an ESS of the given power [kW] and unlimited energy at each site of
-    ``ess``, all at the given controller thresholds (ESS charge, ESS discharge, inverter
-    on [V]; default the sizing's)."""
+    ``inverters`` and an ESS of the given power [kW] at each site of ``ess``, all at the
+    given controller thresholds (ESS charge, ESS discharge, inverter on [V]; default the
+    sizing's). An ESS has the energy of ``energies`` [kWh] with the first technology's
+    state-of-charge window, or (not given) unlimited energy."""
     from essize.sizing import controller_thresholds
 
     charge, discharge, on_v = thresholds or controller_thresholds(study)
@@ -180,10 +193,16 @@ def probe_study(study: Study, inverters: dict[str, float], ess: dict[str, float]
             sub["reversible"] = {"inverter_kw": inverters[sub["name"]], "on_voltage_v": on_v,
                                  "efficiency": study.sizing.inverter.efficiency}
     tech = study.sizing.technologies[0]
-    devices = [{"site": site, "energy_kwh": PROBE_ENERGY_KWH, "power_kw": p,
+    def window(site: str) -> dict[str, float]:
+        if energies is None:
+            return {"energy_kwh": PROBE_ENERGY_KWH, "soc_min": 0.0, "soc_max": 1.0,
+                    "soc_initial": 0.5}
+        return {"energy_kwh": energies[site], "soc_min": tech.soc_min,
+                "soc_max": tech.soc_max, "soc_initial": 0.5 * (tech.soc_min + tech.soc_max)}
+
+    devices = [{"site": site, "power_kw": p, **window(site),
                 "charge_efficiency": tech.charge_efficiency,
                 "discharge_efficiency": tech.discharge_efficiency,
-                "soc_min": 0.0, "soc_max": 1.0, "soc_initial": 0.5,
                 "charge_above_v": charge, "discharge_below_v": discharge}
                for site, p in ess.items() if p > 0]
     return study_with(study, {"supply.ess": devices or None, "supply.substations": subs,
@@ -429,7 +448,7 @@ class _Loop:
             current = best.alternative.sites
             scale = probe_scale(current) if current else MIN_PROBE_KW
             step_kw, step_kwh = rho * scale, rho * scale * PROBE_SECONDS / 3600.0
-            inv_probe, ess_probe = {}, {}
+            inv_probe, ess_probe, ess_energy = {}, {}, {}
             for site, (sub, ess_site) in self.labels.items():
                 sol = current.get(site)
                 if sub is not None:
@@ -437,9 +456,19 @@ class _Loop:
                 if ess_site is not None:
                     ess_probe[ess_site] = (float(sol.power_kw.sum()) if sol else 0.0) \
                         + step_kw
+                    ess_energy[ess_site] = (float(sol.energy_kwh.sum()) if sol else 0.0) \
+                        + step_kwh
             probe = probe_study(self.study, inv_probe, ess_probe,
-                                best.alternative.thresholds)
-            runs = simulate_runs(probe, cyclic=False)
+                                best.alternative.thresholds, ess_energy)
+            try:
+                runs = simulate_runs(probe)
+            except ConvergenceError:
+                # a probe the network cannot solve (no operating point at some step): a
+                # smaller step around the best plan instead
+                self.log.append(Iteration(rho, False, math.nan, math.nan, math.nan,
+                                          math.nan))
+                rho *= 0.25
+                continue
             windows, meters = probe_windows(self.study, self.reference, runs, self.labels,
                                             self.econ.ac_per_dc)
             datas = {site: SiteData.from_windows(site, windows[site], storage=ess is not None)
@@ -453,9 +482,13 @@ class _Loop:
                                           math.nan))
                 rho *= 0.25
                 continue
+            # the best plan valued in this linearisation (its capacities held): a fresh
+            # prediction of it, from a probe nearer to it as the trust region shrinks; a
+            # candidate (its plan and simulation are the best's)
+            centre = Coupled(_held(here, best.alternative), best.evaluation, [], datas)
+            self.candidates.append(centre)
             if predict_centre and n_iter == 0:
-                best = Coupled(here, best.evaluation, [], datas)
-                self.candidates.append(best)
+                best = centre
                 self.log.append(Iteration(rho, True, here.recovered_mwh_per_year,
                                           best.evaluation.recovered_mwh_per_year,
                                           here.net_benefit_eur,
@@ -484,6 +517,18 @@ class _Loop:
             rho = (min(2.0 * rho, 1.0) if ratio > 0.75 else rho if ratio > 0.25
                    else 0.25 * rho if ratio < 0 else 0.5 * rho)
         return best
+
+
+def _held(here: Any, centre: Any) -> Any:
+    """``here`` (the program solved with the centre's capacities held, to the solver's
+    tolerance) with the centre's capacities exactly: the plan it describes is the centre's,
+    whose simulation it is compared with."""
+    sites = {}
+    for site, sol in here.sites.items():
+        c = centre.sites.get(site)
+        sites[site] = sol if c is None else dataclasses.replace(
+            sol, energy_kwh=c.energy_kwh, power_kw=c.power_kw, inverter_kw=c.inverter_kw)
+    return dataclasses.replace(here, sites=sites)
 
 
 def _move_thresholds(study: Study, best: Coupled, labels: dict[str, tuple[str | None,

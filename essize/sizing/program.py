@@ -20,6 +20,8 @@ steady state, or a whole service day) repeat w_j times a year (scenario days x p
                e_k,t+1 = e_k,t + h_t (eta_c,k c_k,t - d_k,t / eta_d,k)  (cyclic per window)
                soc_min,k E_k <= e_k,t <= soc_max,k E_k
                peak >= mean_m(q - sum_k d_k) over every metering interval m
+               x_t >= slope_t P_inv + floor_t   (network in the loop, in a trust region:
+                                                 the controller's intake, see prepare)
                all variables >= 0
 
 The demand charge is paid on a metered peak: the highest mean power over a metering
@@ -93,6 +95,7 @@ from essize.sizing.economics import N_PLANES, Economics
 DEFAULT_SOLVER = "CLARABEL"
 DEMAND_INTERVAL_S = 900.0  # the demand charge's metering interval by default [s]
 INTERVAL_PHASES = 4        # metering intervals start every this share of one [-]
+FLOOR_MIN_MW = 1e-3        # a trust region narrower than this floors the intake flat [MW]
 OK_STATUSES = (cp.OPTIMAL,)
 # capacities below these are reported as zero (solver round-off at an optimum of zero)
 ZERO_KWH = 1e-3
@@ -316,6 +319,7 @@ class SiteProgram:
         n_r = max(int(runs.max()) + 1 if d.n_steps else 1, 1)
         self._index = (i_s, i_d)
         s_mw = d.surplus_kw[i_s] / 1e3 if len(i_s) else np.zeros(1)
+        self._surplus_mw = s_mw
         q_mw = d.demand_kw[i_d] / 1e3 if len(i_d) else np.zeros(1)
         wh = d.weight * d.hours                  # year-hours per step [h/yr]
         self._wh = (wh[i_s] if len(i_s) else np.zeros(1), wh[i_d] if len(i_d) else
@@ -336,7 +340,7 @@ class SiteProgram:
             ("a_inv", ()), ("eta_c_h", n_k), ("inv_eta_d_h", n_k), ("soc_min", n_k),
             ("soc_max", n_k), ("c_rate", n_k), ("e_max", n_k), ("p_max", n_k),
             ("inv_max", ()), ("demand_charge", ()), ("e_min", n_k), ("p_min", n_k),
-            ("inv_min", ()))}
+            ("inv_min", ()), ("x_slope", n_s), ("x_floor", n_s))}
         e_cap = cp.Variable(n_k, nonneg=True, name="E")
         p_cap = cp.Variable(n_k, nonneg=True, name="P")
         inv = cp.Variable(nonneg=True, name="P_inv")
@@ -348,6 +352,10 @@ class SiteProgram:
                 inv <= par["inv_max"], e_cap <= par["e_max"], p_cap <= par["p_max"],
                 inv >= par["inv_min"], e_cap >= par["e_min"], p_cap >= par["p_min"],
                 p_cap <= cp.multiply(par["c_rate"], e_cap)]
+        if d.absorb_factor is not None:
+            # the inverter's controller takes all it is offered up to its rating: a floor
+            # on its intake (zero but in a trust region, see prepare)
+            cons.append(x >= cp.multiply(par["x_slope"], inv) + par["x_floor"])
         for k in range(n_k):
             cons += [c[:, k] <= p_cap[k], dis[:, k] <= p_cap[k],
                      e[:, k] >= par["soc_min"][k] * e_cap[k],
@@ -434,6 +442,8 @@ class SiteProgram:
         par["e_min"].value = np.zeros(len(techs))
         par["p_min"].value = np.zeros(len(techs))
         par["inv_min"].value = 0.0
+        par["x_slope"].value = np.zeros(par["x_slope"].shape)
+        par["x_floor"].value = np.zeros(par["x_floor"].shape)
 
     def prepare(self, econ: Economics, allow_ess: bool, allow_inv: bool,
                 bounds: Bounds | None = None) -> None:
@@ -450,6 +460,25 @@ class SiteProgram:
                 top = np.minimum(par[f"{name}_max"].value, np.asarray(hi) / 1e3)
                 par[f"{name}_max"].value = top
                 par[f"{name}_min"].value = np.minimum(np.asarray(lo) / 1e3, top)
+            if allow_inv and self.data.absorb_factor is not None:
+                self._intake_floor(float(par["inv_min"].value), float(par["inv_max"].value))
+
+    def _intake_floor(self, lo: float, hi: float) -> None:
+        """The inverter's intake as its controller takes it, within the trust region
+        [lo, hi] of its rating P [MW]: an inverter above its on-voltage takes all it is
+        offered up to its rating, x_t = min(a_t, P) with a_t the probe's intake (its
+        rating is hi). That is concave in P; the program keeps x_t <= a_t and x_t <= P
+        and, as the floor, the secant of min(a_t, P) between lo and hi (exact at both
+        ends; a step offered less than lo takes all of it, one offered at least hi takes
+        P). So the program cannot decline the power the controller would take where it
+        is worth less than nothing (taken from powering trains, or raising a metered
+        peak) by more than the secant's gap, which shrinks with the trust region. A
+        region narrower than ``FLOOR_MIN_MW`` floors at min(a_t, lo)."""
+        a = self._surplus_mw
+        f_lo, f_hi = np.minimum(a, lo), np.minimum(a, hi)
+        slope = np.zeros_like(a) if hi - lo < FLOOR_MIN_MW else (f_hi - f_lo) / (hi - lo)
+        self.par["x_slope"].value = slope
+        self.par["x_floor"].value = np.maximum(f_lo - slope * lo, 0.0)
 
     def solve(self, econ: Economics, allow_ess: bool, allow_inv: bool,
               solver: str = DEFAULT_SOLVER, label: str = "",
