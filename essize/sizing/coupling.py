@@ -357,9 +357,10 @@ def couple(study: Study, name: str, start: Any, labels: dict[str, tuple[str | No
     moved = _move_thresholds(study, best, labels, base, log)
     if moved is not best:
         best = loop.run(moved, THRESHOLD_ITERATIONS, rho=THRESHOLD_RHO, predict_centre=True)
-    # the best agreeing plan if it is close to the best simulated one; else the best
-    # (its disagreement is reported)
-    chosen = _choose(candidates) if _settled(candidates, best) else best
+    # the best agreeing plan if it is close to the best simulated one; else the best, with
+    # its latest prediction (from the linearisation nearest to it; the disagreement is
+    # reported)
+    chosen = _choose(candidates) if _settled(candidates, best) else _latest(candidates, best)
     chosen.iterations = log
     return chosen
 
@@ -517,6 +518,13 @@ class _Loop:
             rho = (min(2.0 * rho, 1.0) if ratio > 0.75 else rho if ratio > 0.25
                    else 0.25 * rho if ratio < 0 else 0.5 * rho)
         return best
+
+
+def _latest(candidates: list[Coupled], best: Coupled) -> Coupled:
+    """``best`` with the latest prediction of its plan among the candidates (the same plan
+    valued in a later linearisation shares its simulation)."""
+    same = [c for c in candidates if c.evaluation is best.evaluation]
+    return same[-1] if same else best
 
 
 def _held(here: Any, centre: Any) -> Any:
