@@ -36,7 +36,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import cvxpy as cp
 import numpy as np
@@ -206,7 +205,4 @@ def solve_joint(programs: list[SiteProgram], meters: Sequence[MeterWindow],
     """The joint program built once and solved once per entry of ``bounds_sets`` (per site
     its bounds)."""
     joint = JointProgram(programs, meters, interval_s)
-    out: list[Any] = []
-    for bounds in bounds_sets:
-        out.append(joint.solve(econ, allow, bounds, solver, label))
-    return out
+    return [joint.solve(econ, allow, bounds, solver, label) for bounds in bounds_sets]

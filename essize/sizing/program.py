@@ -247,7 +247,7 @@ def window_intervals(d: SiteData, interval_s: float) -> sp.csr_matrix:
     (intervals x kept steps) matrix of interval means (:func:`interval_matrix`; a dropped
     step has no flow and adds nothing to a mean). Intervals without a kept step are left
     out."""
-    blocks, offset = [], 0
+    offset = 0
     rows_all, cols_all, vals_all = [], [], []
     for w in d.windows.itertuples():
         if not w.steps:
@@ -259,8 +259,7 @@ def window_intervals(d: SiteData, interval_s: float) -> sp.csr_matrix:
         cols_all.append(m.col + w.first)
         vals_all.append(m.data)
         offset += m.shape[0]
-        blocks.append(m.shape[0])
-    if not blocks:
+    if not rows_all:
         return sp.csr_matrix((0, d.n_steps))
     out = sp.csr_matrix((np.concatenate(vals_all), (np.concatenate(rows_all),
                                                     np.concatenate(cols_all))),
