@@ -245,3 +245,34 @@ def plot_tornado(result, outputs, path: Path) -> None:
         ax.set_title(out.replace("_", " "), fontsize=8)
     fig.suptitle("Tornado: blue = low value, orange = high value")
     _save(fig, path)
+
+
+def report_plots(result, folder: Path) -> list[tuple[str, str]]:
+    """Write the PNGs of an ``essize run`` report (a :class:`essize.pipeline.RunResult`)
+    into ``folder``: (file name, caption) each, in the order the report shows them."""
+    made = []
+    study, tt = result.study, result.timetable
+    period = study.timetable.periods[0].name
+    if (period, "up") in tt.trips:
+        plot_trip(tt.trips[(period, "up")], study, folder / "trip.png",
+                  f"{period}, up direction")
+        made.append(("trip.png", f"Speed and pantograph power of a trip ({period}, up)"))
+    wide = result.profiles.site_summary().pivot_table(
+        index="site", columns="period", values="surplus_kwh_per_h", sort=False)
+    plot_site_surplus(wide, folder / "surplus_per_site.png")
+    made.append(("surplus_per_site.png", "Per-site surplus by service period"))
+    prof = result.profiles.profiles
+    top = prof.groupby("site")["surplus_kw"].sum().nlargest(4).index
+    first = prof[(prof["scenario"] == prof["scenario"].iloc[0])
+                 & (prof["period"] == prof["period"].iloc[0])]
+    plot_surplus_profiles(first, top, folder / "surplus_profiles.png")
+    made.append(("surplus_profiles.png", "Per-site surplus over time"))
+    sz = result.sizing
+    if sz is not None:
+        plot_alternatives(sz, folder / "alternatives.png")
+        made.append(("alternatives.png", "Sizes and costs per alternative"))
+        if sz.verified is not None and sz.verified.study.supply.ess:
+            key = next(iter(sz.verified.runs))
+            plot_soc(sz.verified.runs[key], key, folder / "soc.png")
+            made.append(("soc.png", "State of charge of the chosen ESS (verification run)"))
+    return made

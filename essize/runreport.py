@@ -23,6 +23,7 @@ import yaml
 
 from essize.io import atomic_dir
 from essize.pipeline import RunResult
+from essize.plots import report_plots
 
 REPORT_FILES = ("report.html", "report.md", "summary.json", "manifest.json",
                 "study.resolved.yaml")
@@ -68,48 +69,6 @@ def summary(result: RunResult) -> dict[str, Any]:
     if result.sizing is not None:
         out["sizing"] = result.sizing.to_dict()
     return out
-
-
-# --------------------------------------------------------------------------------------
-# plots
-
-
-def _plots(result: RunResult, folder: Path) -> list[tuple[str, str]]:
-    """Write the report's PNGs into ``folder``: (file name, caption) each."""
-    from essize.plots import (
-        plot_alternatives,
-        plot_site_surplus,
-        plot_soc,
-        plot_surplus_profiles,
-        plot_trip,
-    )
-
-    made = []
-    study, tt = result.study, result.timetable
-    period = study.timetable.periods[0].name
-    if (period, "up") in tt.trips:
-        plot_trip(tt.trips[(period, "up")], study, folder / "trip.png",
-                  f"{period}, up direction")
-        made.append(("trip.png", f"Speed and pantograph power of a trip ({period}, up)"))
-    wide = result.profiles.site_summary().pivot_table(
-        index="site", columns="period", values="surplus_kwh_per_h", sort=False)
-    plot_site_surplus(wide, folder / "surplus_per_site.png")
-    made.append(("surplus_per_site.png", "Per-site surplus by service period"))
-    prof = result.profiles.profiles
-    top = prof.groupby("site")["surplus_kw"].sum().nlargest(4).index
-    first = prof[(prof["scenario"] == prof["scenario"].iloc[0])
-                 & (prof["period"] == prof["period"].iloc[0])]
-    plot_surplus_profiles(first, top, folder / "surplus_profiles.png")
-    made.append(("surplus_profiles.png", "Per-site surplus over time"))
-    sz = result.sizing
-    if sz is not None:
-        plot_alternatives(sz, folder / "alternatives.png")
-        made.append(("alternatives.png", "Sizes and costs per alternative"))
-        if sz.verified is not None and sz.verified.study.supply.ess:
-            key = next(iter(sz.verified.runs))
-            plot_soc(sz.verified.runs[key], key, folder / "soc.png")
-            made.append(("soc.png", "State of charge of the chosen ESS (verification run)"))
-    return made
 
 
 # --------------------------------------------------------------------------------------
@@ -228,7 +187,7 @@ def write_run(result: RunResult, out_dir: str | Path, *, source: Path | None = N
     out_dir = Path(out_dir)
     man = manifest(result, source, solver, overrides or [])
     with atomic_dir(out_dir, replace=True) as tmp:
-        plots = _plots(result, tmp)
+        plots = report_plots(result, tmp)
         tables = _tables(result)
         for key, frame in tables.items():
             frame.to_csv(tmp / f"{key}.csv", index=False, float_format="%.6g")
