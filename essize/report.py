@@ -12,6 +12,7 @@ from rich.console import Group
 from rich.table import Table
 from rich.text import Text
 
+from essize import fmt
 from essize.io import write_file_atomic
 from essize.regen import PHASES, RegenResult
 
@@ -31,10 +32,10 @@ def regen_table(result: RegenResult, name: str) -> Group:
     """The three phases of a run: energy, peak power, duration, distance; share below."""
     t = Table(title=f"{name}: regenerative energy ({result.convention} convention)",
               title_justify="left")
-    for col in ("phase", "energy kWh", "peak power kW", "time s", "distance m"):
-        t.add_column(col, justify="left" if col == "phase" else "right")
+    for col in ("phase", "energy [kWh]", "peak power [kW]", "time [s]", "distance [m]"):
+        _column(t, col, col != "phase")
     if result.closed_form_kwh is not None:
-        t.add_column("closed form kWh", justify="right")
+        _column(t, "closed form [kWh]", True)
     for phase in PHASES:
         p = result.phases[phase]
         row = [phase, f"{p.energy_kwh:.4f}", f"{p.peak_power_kw:.1f}", f"{p.duration_s:.2f}",
@@ -68,10 +69,20 @@ def write_series_csv(series: pd.DataFrame, path: str | Path, option: str = "--cs
                              option)
 
 
-def _fmt(x: object) -> str:
-    if isinstance(x, float):
-        return f"{x + 0.0:.4g}"       # + 0.0: no "-0"
-    return str(x)
+def _column(table: Table, header: str, numeric: bool, cells: list[str] | None = None) -> None:
+    """A column whose header wraps (folds a long word) instead of being cut to "...", and
+    whose numbers are never broken (its minimum width: its widest cell; a text column's at
+    most 18 characters). The header is plain text (its "[unit]" is not rich markup)."""
+    width = max((len(c) for c in cells), default=0) if cells else None
+    if width is not None and not numeric:
+        width = min(width, 18)
+    table.add_column(Text(header), justify="right" if numeric else "left", overflow="fold",
+                     min_width=width)
+
+
+def _fmt(x: object, key: str | None = None) -> str:
+    """One value for people (:func:`essize.fmt.number`)."""
+    return fmt.number(x, key)
 
 
 def paper_tables(rep: PaperReproduction) -> list[Table]:
@@ -86,11 +97,11 @@ def paper_tables(rep: PaperReproduction) -> list[Table]:
             notes.append(note)
         return f"{'agrees' if agrees else 'DIFFERS'} ({notes.index(note) + 1})"
 
-    t3 = Table(title="Table III: regenerated share E_regen / E_T [%], first to last value "
-               "of each range", title_justify="left")
-    for col in ("parameter", "published", "paper convention", "physical convention",
+    t3 = Table(title=Text("Table III: regenerated share E_regen / E_T [%], first to last "
+                          "value of each range"), title_justify="left")
+    for col in ("parameter", "published", "paper convention [%]", "physical convention [%]",
                 "verdict"):
-        t3.add_column(col)
+        _column(t3, col, False)
     for row in rep.table_iii.itertuples():
         t3.add_row(row.parameter, row.published,
                    f"{row.paper_first_pct:.2f} to {row.paper_last_pct:.2f}",
@@ -100,11 +111,11 @@ def paper_tables(rep: PaperReproduction) -> list[Table]:
 
     case = ("Table II case" if rep.study == paper_study()
             else "a VARIANT of the Table II case (--set): the published values are for Table II")
-    t3.title = f"{t3.title}; {case}"
+    t3.title = Text(f"{t3.title}; {case}")
     claims = Table(title=f"Published claims (docs/paper-notes.md; paper-notes N = its item N); "
                    f"{case}", title_justify="left")
     for col in ("claim", "where", "published", "paper", "physical", "unit", "verdict"):
-        claims.add_column(col, justify="right" if col in {"paper", "physical"} else "left")
+        _column(claims, col, col in {"paper", "physical"})
     for row in rep.claims.itertuples():
         claims.add_row(row.claim, row.where, row.published, _fmt(row.paper),
                        _fmt(row.physical), row.unit, verdict(row.agrees, row.note))
@@ -113,8 +124,7 @@ def paper_tables(rep: PaperReproduction) -> list[Table]:
         circuit = Table(title="Fig. 6 on the Section IV circuit: eq. 24 against the "
                         "single train simulated on the Table I network", title_justify="left")
         for col in ("quantity", "eq. 24", "circuit", "unit", "verdict"):
-            circuit.add_column(col, justify="right" if col in {"eq. 24", "circuit"}
-                               else "left")
+            _column(circuit, col, col in {"eq. 24", "circuit"})
         for row in rep.circuit.itertuples():
             circuit.add_row(row.quantity, "" if row.eq24 != row.eq24 else _fmt(row.eq24),
                             _fmt(row.circuit), row.unit,
@@ -127,39 +137,48 @@ def paper_tables(rep: PaperReproduction) -> list[Table]:
 
 
 def _rows(table: Table, frame: pd.DataFrame, columns: dict[str, str]) -> Table:
+    """The columns ``columns`` (key -> header) of ``frame``, each formatted by its key
+    (:func:`essize.fmt.column`: the decimals of its quantity, noise as 0, "-" for NaN)."""
+    cells = {key: fmt.column(frame[key].tolist(), key) for key in columns}
+    missing = []
     for key, col in columns.items():
-        numeric = pd.api.types.is_numeric_dtype(frame[key]) if key in frame else True
-        table.add_column(col, justify="right" if numeric else "left")
-    for row in frame.to_dict(orient="records"):
-        table.add_row(*(_cell(row[key]) for key in columns))
+        numeric = pd.api.types.is_numeric_dtype(frame[key])
+        _column(table, col, numeric, cells[key])
+        if fmt.MISSING in cells[key] and frame[key].isna().any():
+            missing.append(col)
+    for i in range(len(frame)):
+        table.add_row(*(cells[key][i] for key in columns))
+    if missing:
+        table.caption = (f"{fmt.MISSING}: not defined for that row ({', '.join(missing)})"
+                         + (f"\n{table.caption}" if table.caption else ""))
+        table.caption_justify = "left"
     return table
 
 
-def _cell(value: object) -> str:
-    if isinstance(value, float):
-        return f"{value:,.1f}" if abs(value) >= 100 else f"{value:.2f}"
-    return str(value)
+def _residual(x: float) -> str:
+    """A relative residual of a balance: below the noise threshold as "< 1e-09"."""
+    return f"< {fmt.NOISE_REL:g}" if abs(x) < fmt.NOISE_REL else f"{x:.1e}"
 
 
 def timetable_tables(result: TimetableResult, period: str) -> list[Table]:
     """Periods; interstations and stations of one period."""
     periods = _rows(Table(title="Service periods", title_justify="left"), result.periods, {
-        "name": "period", "start_hhmm": "from", "end_hhmm": "to", "headway_s": "headway s",
-        "trains_in_service": "trains", "trip_time_up_s": "trip up s",
-        "trip_time_down_s": "trip down s", "min_headway_s": "min headway s",
-        "regenerated_kwh_per_h": "regen kWh/h"})
+        "name": "period", "start_hhmm": "from", "end_hhmm": "to", "headway_s": "headway [s]",
+        "trains_in_service": "trains [-]", "trip_time_up_s": "trip up [s]",
+        "trip_time_down_s": "trip down [s]", "min_headway_s": "min headway [s]",
+        "regenerated_kwh_per_h": "regenerated [kWh/h]"})
     inter = result.interstations[result.interstations["period"] == period]
     runs = _rows(Table(title=f"Interstations, {period} (energies at the pantograph; braking "
                        "negative = returned)", title_justify="left"), inter, {
-        "direction": "dir", "from": "from", "to": "to", "distance_m": "distance m",
-        "run_time_s": "run s", "top_speed_mps": "top m/s", "mass_t": "mass t",
-        "traction_kwh": "traction kWh", "braking_kwh": "braking kWh",
-        "friction_kwh": "friction kWh"})
+        "direction": "dir", "from": "from", "to": "to", "distance_m": "distance [m]",
+        "run_time_s": "run [s]", "top_speed_mps": "top speed [m/s]", "mass_t": "mass [t]",
+        "traction_kwh": "traction [kWh]", "braking_kwh": "braking [kWh]",
+        "friction_kwh": "friction [kWh]"})
     st = result.stations[result.stations["period"] == period]
     stations = _rows(Table(title=f"Stations, {period}: energy returned on the run in, per "
                            "arriving train", title_justify="left"), st, {
-        "station": "station", "km": "km", "regenerated_kwh_up": "up kWh",
-        "regenerated_kwh_down": "down kWh", "regenerated_kwh_per_h": "both, kWh/h"})
+        "station": "station", "km": "chainage [km]", "regenerated_kwh_up": "up [kWh]",
+        "regenerated_kwh_down": "down [kWh]", "regenerated_kwh_per_h": "both [kWh/h]"})
     return [periods, runs, stations]
 
 
@@ -198,58 +217,66 @@ def profile_tables(result: ProfileResult) -> list[Table]:
     title = ("Network over the single run (energies in kWh over the run)"
              if result.single_run else "Network per period (per hour of service)")
     periods = _rows(Table(title=title, title_justify="left"), frame, {
-        **({"scenario": "scenario", "days_per_year": "days/yr"} if several else {}),
-        "period": "period", "substations_ac_kwh_per_h": f"substations AC {unit}",
-        "regenerated_kwh_per_h": f"regenerated {unit}", "resistor_kwh_per_h": f"burnt {unit}",
-        "burnt_share_pct": "burnt %", "losses_kwh_per_h": f"conductor losses {unit}",
-        "curtailed_pct": "curtailed % of traction",
+        **({"scenario": "scenario", "days_per_year": "days [d/yr]"} if several else {}),
+        "period": "period", "substations_ac_kwh_per_h": f"substations AC [{unit}]",
+        "regenerated_kwh_per_h": f"regenerated [{unit}]",
+        "resistor_kwh_per_h": f"burnt [{unit}]", "burnt_share_pct": "burnt [%]",
+        "losses_kwh_per_h": f"conductor losses [{unit}]",
+        "curtailed_pct": "curtailed [% of traction]",
         # the highest substation load: against the ratings where there are, else in kW
-        **({"max_substation_load_pct": "peak subst. load, % of rating",
-            "max_substation_1min_load_pct": "1-min mean, % of rating"}
+        **({"max_substation_load_pct": "peak substation load [% of rating]",
+            "max_substation_1min_load_pct": "1-min mean [% of rating]"}
            if frame["max_substation_load_pct"].notna().any()
-           else {"max_substation_kw": "peak subst. kW"}),
-        "min_train_voltage_v": "min V", "max_train_voltage_v": "max V"})
+           else {"max_substation_kw": "peak substation load [kW]"}),
+        "min_train_voltage_v": "min train [V]", "max_train_voltage_v": "max train [V]"})
     summ = result.site_summary()
     wide = summ.pivot_table(index="site", columns="period", values="surplus_kwh_per_h",
                             sort=False)
     peak = summ.groupby("site", sort=False)["peak_surplus_kw"].max()
     weighted = " (scenarios weighted by their days)" if several else ""
-    sites = Table(title=f"Surplus a receptive device would absorb, per site [kWh/h]"
-                  f"{weighted}", title_justify="left")
+    sites = Table(title=Text(f"Surplus a receptive device would absorb, per site [kWh/h]"
+                             f"{weighted}"), title_justify="left")
     if result.single_run:
         wide = wide.mul(float(result.periods["window_h"].iloc[0]))
-        sites = Table(title="Surplus a receptive device would absorb, per site [kWh over "
-                      "the run]", title_justify="left")
-    sites.add_column("site")
-    for p in wide.columns:
-        sites.add_column(str(p), justify="right")
-    sites.add_column("peak kW", justify="right")
-    for site, row in wide.iterrows():
-        sites.add_row(str(site), *(_cell(float(v)) for v in row), _cell(float(peak[site])))
+        sites = Table(title=Text("Surplus a receptive device would absorb, per site [kWh "
+                                 "over the run]"), title_justify="left")
+    per = "kWh" if result.single_run else "kWh/h"
+    cols = [fmt.column(wide[p].astype(float).tolist(), "surplus_kwh_per_h")
+            for p in wide.columns]
+    peaks = fmt.column([float(peak[s]) for s in wide.index], "peak_surplus_kw")
+    _column(sites, "site", False)
+    for p, cells in zip(wide.columns, cols, strict=True):
+        _column(sites, f"{p} [{per}]", True, cells)
+    _column(sites, "peak [kW]", True, peaks)
+    for i, site in enumerate(wide.index):
+        sites.add_row(str(site), *(c[i] for c in cols), peaks[i])
     eb = result.energy_balance()
     over = ("the run" if result.single_run else
             f"{'an average' if several else 'the'} service day")
     balance = Table(title=f"Energy balance over {over} (burnt share "
                     f"{result.burnt_share_pct():.2f} % of regenerated)", title_justify="left")
-    for col in ("AC side kWh", "returned AC kWh", "substation losses kWh",
-                "DC side kWh", "trains net kWh", "conductor losses kWh", "resistor kWh",
-                "ESS charge kWh", "ESS discharge kWh", "residual DC", "residual AC"):
-        balance.add_column(col, justify="right")
-    balance.add_row(*(f"{eb[k]:,.1f}" for k in (
-        "substations_ac_kwh", "returned_ac_kwh", "substation_losses_kwh", "substations_kwh",
-        "trains_net_kwh", "losses_kwh", "resistor_kwh", "ess_charge_kwh",
-        "ess_discharge_kwh")), f"{eb['residual_relative']:.1e}",
-        f"{eb['residual_ac_relative']:.1e}")
+    keys = ("substations_ac_kwh", "returned_ac_kwh", "substation_losses_kwh",
+            "substations_kwh", "trains_net_kwh", "losses_kwh", "resistor_kwh",
+            "ess_charge_kwh", "ess_discharge_kwh")
+    cells = [fmt.number(eb[k], k) for k in keys] + [
+        _residual(eb["residual_relative"]), _residual(eb["residual_ac_relative"])]
+    for col, cell in zip(("AC side [kWh]", "returned AC [kWh]", "substation losses [kWh]",
+                          "DC side [kWh]", "trains net [kWh]", "conductor losses [kWh]",
+                          "resistor [kWh]", "ESS charge [kWh]", "ESS discharge [kWh]",
+                          "residual DC [-]", "residual AC [-]"), cells, strict=True):
+        _column(balance, col, True, [cell])
+    balance.add_row(*cells)
     tables = [periods, sites, balance]
     outages = [r for r in result.scenarios.itertuples() if r.out_of_service]
     if outages:
         out = Table(title="Outage scenarios (substations out of service)",
                     title_justify="left")
-        for col in ("scenario", "days/yr", "out of service", "tracks there"):
-            out.add_column(col)
+        for col in ("scenario", "days [d/yr]", "out of service", "tracks there"):
+            _column(out, col, False)
         for r in outages:
             for o in r.out_of_service:
-                out.add_row(str(r.scenario), f"{r.days_per_year:g}", o["substation"],
+                out.add_row(str(r.scenario), fmt.number(r.days_per_year, "days_per_year"),
+                            o["substation"],
                             "still bonded (busbar, feeder breakers closed)"
                             if o["tracks_bonded"] else "not bonded")
         tables.append(out)
@@ -310,72 +337,73 @@ def network_frame(run: NetworkRun) -> pd.DataFrame:
     return pd.DataFrame(cols)
 
 
-def _money(x: float | None) -> str:
-    return "never" if x is None else f"{x:,.0f}"
+def rich_table(table: fmt.Table) -> Table:
+    """A terminal table of an :class:`essize.fmt.Table` (its notes as the caption)."""
+    t = Table(title=Text(table.title), title_justify="left")
+    for i, col in enumerate(table.columns):
+        _column(t, col, table.numeric[i], [r[i] for r in table.rows])
+    for row in table.rows:
+        t.add_row(*(Text(c) for c in row))
+    if table.notes:
+        t.caption = Text("\n".join(table.notes))
+        t.caption_justify = "left"
+    return t
 
 
 def sizing_tables(result: SizingResult) -> list[Table]:
     """Per alternative: totals; per alternative and site with an investment: sizes,
     recovered energy, costs; the verification in the network."""
+    from essize.runreport import INVEST_MIN, verification_table
+
     alts = Table(title=f"Alternatives (best: {result.best}; burnt without devices "
-                 f"{result.burnt_mwh_per_year:,.1f} MWh/yr)", title_justify="left")
-    for col in ("alternative", "recovered MWh/yr", "capital EUR", "annualised cost EUR/yr",
-                "annual saving EUR/yr", "net benefit EUR/yr", "NPV EUR", "payback yr"):
-        alts.add_column(col, justify="left" if col == "alternative" else "right")
-    for name, alt in result.alternatives.items():
-        pay = alt.payback_years
+                 f"{fmt.number(result.burnt_mwh_per_year, 'burnt_mwh_per_year')} MWh/yr)",
+                 title_justify="left")
+    keys = ("recovered_mwh_per_year", "capital_eur", "annualised_cost_eur",
+            "annual_saving_eur", "net_benefit_eur", "npv_eur", "payback_years")
+    frame = pd.DataFrame([{k: getattr(a, k) for k in keys} for a in
+                          result.alternatives.values()])
+    frame["payback_years"] = [np.nan if a.payback_years is None else a.payback_years
+                              for a in result.alternatives.values()]
+    cells = {k: fmt.column(frame[k].tolist(), k) for k in keys}
+    _column(alts, "alternative", False)
+    for k in keys:
+        _column(alts, fmt.label(k), True, cells[k])
+    for i, alt in enumerate(result.alternatives.values()):
+        if alt.capital_eur <= 0:
+            cells["payback_years"][i] = fmt.MISSING          # nothing to pay back
+    for i, name in enumerate(result.alternatives):
         alts.add_row(name + (" (best)" if name == result.best else ""),
-                     f"{alt.recovered_mwh_per_year:,.1f}", _money(alt.capital_eur),
-                     _money(alt.annualised_cost_eur), _money(alt.annual_saving_eur),
-                     _money(alt.net_benefit_eur), _money(alt.npv_eur),
-                     "never" if pay is None else f"{pay:.1f}")
+                     *(cells[k][i] for k in keys))
     notes = [f"{n}: {a.note}" for n, a in result.alternatives.items() if a.note]
+    if fmt.MISSING in cells["payback_years"]:
+        notes.insert(0, f"{fmt.MISSING} payback: no capital to pay back")
     if notes:
         alts.caption = "\n".join(notes)
         alts.caption_justify = "left"
     frame = result.table()
-    frame = frame[(frame["energy_kwh"] > 0) | (frame["inverter_kw"] > 0)]
-    sites = _rows(Table(title="Sizes per alternative and site (sites with an investment)",
-                        title_justify="left"), frame, {
-        "alternative": "alternative", "site": "site", "energy_kwh": "E kWh",
-        "power_kw": "P kW", "inverter_kw": "P_inv kW",
-        "recovered_mwh_per_year": "recovered MWh/yr", "capital_eur": "capital EUR",
-        "annual_saving_eur": "saving EUR/yr"})
+    if not frame.empty:
+        frame = frame[(frame["energy_kwh"] >= INVEST_MIN) | (frame["power_kw"] >= INVEST_MIN)
+                      | (frame["inverter_kw"] >= INVEST_MIN)]
+    sites = Table(title="Sizes per alternative and site (sites with an investment)",
+                  title_justify="left")
+    if frame.empty:
+        sites.add_column("no site gets a device in any alternative")
+    else:
+        _rows(sites, frame, {k: fmt.label(k) for k in (
+            "alternative", "site", "energy_kwh", "power_kw", "inverter_kw",
+            "recovered_mwh_per_year", "capital_eur", "annual_saving_eur")})
     tables = [alts, sites]
     v = result.verification
-    if v is not None:
-        ver = Table(title=f"Verification in the network: {v['alternative']}",
-                    title_justify="left")
-        ver.add_column("quantity")
-        ver.add_column("MWh/yr", justify="right")
-        rows = [("predicted by the optimisation (recovered)", v["predicted_mwh_per_year"]),
-                ("simulated: fall in substation energy + returned", v["simulated_mwh_per_year"])]
-        rows += [(label, v[key]) for label, key in (
-            ("simulated: delivered by the devices", "delivered_mwh_per_year"),
-            ("predicted: absorbed by the devices (burnt or from other trains)"
-             if v.get("network_in_loop") else "predicted: taken from the burnt energy",
-             "predicted_burnt_reduction_mwh_per_year"),
-            ("simulated: fall in burnt energy", "burnt_reduction_mwh_per_year"),
-            ("simulated: fall in conductor losses", "losses_reduction_mwh_per_year"),
-            ("simulated: fall in substation losses",
-             "substation_losses_reduction_mwh_per_year"))
-            if key in v]
-        for label, value in rows:
-            ver.add_row(label, f"{value:,.1f}")
-        money = (f"; net benefit predicted {v['predicted_net_benefit_eur_per_year']:,.0f}, "
-                 f"simulated {v['simulated_net_benefit_eur_per_year']:,.0f} EUR/yr"
-                 if "simulated_net_benefit_eur_per_year" in v else "")
-        diff = (f"{v['difference_pct']:+.1f} %" if v.get("difference_pct") is not None
-                else "n/a (nothing predicted)")
-        loop = (f"; network in the loop, {v['iterations']} iterations"
-                if v.get("network_in_loop") else "")
-        ver.caption = v.get("note", f"difference simulated vs predicted: {diff}{money}{loop}")
-        ver.caption_justify = "left"
-        tables.append(ver)
+    ver = verification_table(v) if v is not None else None
+    if ver is not None:
+        tables.append(rich_table(ver))
+    elif v is not None and v.get("note"):
+        tables.append(Text(f"Verification in the network: {v['note']}"))
     s = result.solver
     tables.append(Text(f"solver {s['name']}: {s['problems']} programs, status "
-                       f"{s['status']}, {s['iterations']} iterations, "
-                       f"{s['solve_time_s']:.2f} s solving, {s['build_time_s']:.2f} s building"))
+                       f"{s['status']}, {fmt.number(s['iterations'])} iterations, "
+                       f"{fmt.number(s['solve_time_s'], 'solve_time_s')} s solving, "
+                       f"{fmt.number(s['build_time_s'], 'build_time_s')} s building"))
     return tables
 
 
@@ -430,11 +458,12 @@ def evaluation_table(ev: PlanEvaluation, title: str) -> Table:
              "MWh/yr"),
             ("fall in curtailed traction", ev.curtailed_reduction_mwh_per_year, "MWh/yr"),
             ("saved by bonding the tracks at the ESS sites (not counted above)",
-             ev.bonding_mwh_per_year, "MWh/yr")]
+             ev.bonding_mwh_per_year, "MWh/yr"),
+            ("simple payback", ev.payback_years, "yr")]
+    key = {"EUR": "x_eur", "EUR/yr": "x_eur_per_year", "MWh/yr": "x_mwh_per_year",
+           "yr": "payback_years"}
     for label, value, unit in rows:
-        t.add_row(label, f"{value:,.1f}", unit)
-    t.add_row("simple payback", _money(ev.payback_years) if ev.payback_years is None
-              else f"{ev.payback_years:.1f}", "yr")
+        t.add_row(label, fmt.number(value, key[unit]), unit)
     return t
 
 
