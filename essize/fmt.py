@@ -13,7 +13,8 @@ sets how many decimals it gets:
   three decimals (``12.09 kWh``, ``2,226 kW``, ``96.69 MWh/yr``);
 - a column of a table gets the decimals of its largest value, so that it lines up.
 
-Thousands are separated by commas; no exponent notation for any magnitude below 1e15.
+Thousands are separated by commas; halves round away from zero (1,234.5 -> 1,235); no
+exponent notation for any magnitude below 1e15.
 Numerical noise is shown as 0: a value whose magnitude is below :data:`NOISE_ABS` (in the
 quantity's own unit) or below :data:`NOISE_REL` times the largest magnitude of its column
 (round-off of the solvers and of the network's load flow, e.g. 3.9e-16 kWh/h of
@@ -26,6 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
+from decimal import ROUND_HALF_UP, Decimal
 
 import numpy as np
 import pandas as pd
@@ -305,7 +307,8 @@ def number(value: object, key: str | None = None, *, scale: float | None = None,
     if abs(x) >= _HUGE:
         return f"{x:.3e}"
     d = places if places is not None else decimals(unit, abs(x))
-    text = f"{x:,.{d}f}"
+    # half away from zero on the shortest decimal form (1,234.5 -> 1,235; 2.675 -> 2.68)
+    text = f"{Decimal(repr(x)).quantize(Decimal(1).scaleb(-d), rounding=ROUND_HALF_UP):,.{d}f}"
     if places is None and unit.decimals is None and "." in text:
         text = text.rstrip("0").rstrip(".")
     if text.startswith("-") and not any(c in "123456789" for c in text):
