@@ -574,7 +574,7 @@ def _human_tables(result: RunResult, tables: dict[str, pd.DataFrame]
             sections.append({"id": "surplus", "title": "Surplus at the chosen sites",
                              "text": [], "tables": [sur]})
     else:
-        sur = surplus_table(prof, None, "Surplus per site")
+        sur = surplus_table(prof, None)
         if sur is not None:
             sections.append({"id": "surplus", "title": "Surplus per site", "text": [],
                              "tables": [sur]})
