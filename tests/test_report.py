@@ -194,6 +194,32 @@ def test_decision_states_the_plan_and_its_figures(small_run) -> None:
     assert "nan" not in text.lower()
 
 
+def test_decision_names_the_inverters_and_their_on_voltage() -> None:
+    """Cheap inverters (20 EUR/kW) at S2: the reversible plan is best; the paragraph names
+    the site, its size and on-voltage; the plan table has the inverter's columns only."""
+    from essize.config import validate_study
+    from essize.pipeline import run_study
+    from essize.runreport import decision_text, devices_thresholds, plan_table
+
+    result = run_study(validate_study(_small(
+        inverter_sites=["S2"], alternatives=["none", "ess", "reversible", "both"],
+        inverter={"cost_eur_per_kw": 20.0})))
+    sz = result.sizing
+    assert sz.best == "reversible"
+    inv = sz.alternatives["reversible"].sites["S2"].inverter_kw
+    on_v = devices_thresholds(sz, "reversible")[2]
+    assert decision_text(result).startswith(
+        f"Build reversible substations (alternative 'reversible'): inverter returning "
+        f"braking energy to the AC grid at 1 site: S2 {fmt.number(inv, 'inverter_kw')} kW, "
+        f"switching on above {fmt.number(on_v, 'x_v')} V. It costs "
+        f"{fmt.number(sz.alternatives['reversible'].capital_eur, 'capital_eur')} EUR")
+    t = plan_table(sz)
+    assert t.columns == ["Site", "Technology", "Inverter [kW]", "Inverter on-voltage [V]",
+                         "Recovered [MWh/yr]", "Capital [EUR]", "Annual saving [EUR/yr]"]
+    assert t.rows[0][:4] == ["S2", "inverter", fmt.number(inv, "inverter_kw"),
+                             fmt.number(on_v, "x_v")]
+
+
 def test_decision_when_nothing_pays() -> None:
     from essize.config import validate_study
     from essize.pipeline import run_study
