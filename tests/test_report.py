@@ -322,7 +322,9 @@ def test_report_html_leads_with_the_decision(small_run, small_report: Path) -> N
     assert html.count("<style>") == 1
     assert "<link" not in html
     sources = re.findall(r"<img [^>]*src=\"([^\"]*)\"", html)
-    assert len(sources) == 5          # trip, surplus x2, alternatives, state of charge
+    pngs = sorted(p.name for p in small_report.glob("*.png"))
+    assert len(pngs) >= 5             # trip, surplus x2, alternatives, state of charge...
+    assert len(sources) == len(pngs)  # each plot embedded once
     assert all(s.startswith("data:image/png;base64,") for s in sources)
     # the appendix is collapsed
     assert html.index('id="appendix"') < html.index("<details>")
@@ -352,10 +354,14 @@ def test_report_md_order_and_tables(small_run, small_report: Path) -> None:
         if set(line) <= set("|:-"):
             heads = [c.strip() for c in rows[i - 1].strip("|").split("|")]
             assert _headers_ok(heads) == [], heads
-    # the key plots: the first three of essize.plots.report_plots, in that order
+    # the key plots: the first three of essize.plots.report_plots, the rest after the
+    # details; each plot once
+    images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
     key = md.split("## Key plots", 1)[1].split("\n## ", 1)[0]
-    assert re.findall(r"\]\(([^)]+)\)", key) == ["trip.png", "surplus_per_site.png",
-                                                 "surplus_profiles.png"]
+    more = md.split("## More plots", 1)[1].split("\n## ", 1)[0]
+    assert re.findall(r"\]\(([^)]+)\)", key) == images[:3]
+    assert re.findall(r"\]\(([^)]+)\)", more) == images[3:]
+    assert sorted(images) == sorted(p.name for p in small_report.glob("*.png"))
 
 
 def test_detail_tables_show_only_sites_that_invest(small_run) -> None:
