@@ -2,20 +2,24 @@
 
 Errors: :class:`~essize.errors.ConfigError` -> one clear message, exit code 2;
 :class:`~essize.errors.SolverError` -> exit code 1; a traceback only with ``--debug``.
+Long commands show their stages and a progress bar with elapsed time on stderr
+(:mod:`essize.progress`) when stderr is a terminal and ``--json`` is not given.
 """
 
 from __future__ import annotations
 
+import difflib
 import json
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
 from rich.markup import escape
+from typer.core import TyperCommand, TyperGroup
 
 from essize import __version__, _threads  # noqa: F401  (before NumPy: one BLAS thread)
 from essize.config import (
@@ -26,14 +30,80 @@ from essize.config import (
     supply_warnings,
 )
 from essize.errors import MISSING, ConfigError, EssizeError, ModelError, Problem, SolverError
+from essize.progress import NO_PROGRESS, Progress, RichProgress
+
+EXIT_CODES = ("Exit codes: 0 done; 1 failure (a solver or the network could not give a "
+              "trustworthy result); 2 bad input (study, option or file).")
+SWEEP_EXIT_CODES = ("Exit codes: 0 every variant done; 1 a variant failed (every row is "
+                    "written first, the failures counted on stderr) or a failure of the "
+                    "sweep itself; 2 bad input (study, option or file).")
+SUGGEST_CUTOFF = 0.75   # difflib ratio a mistyped option or command must reach to be named
+
+
+def _near(word: str, choices: Any) -> list[str]:
+    """The choices close to ``word`` (difflib ratio >= SUGGEST_CUTOFF): only these are
+    suggested (click's own cutoff, 0.6, suggests ``--out`` for ``--bogus``)."""
+    return difflib.get_close_matches(word, list(choices or []), n=3, cutoff=SUGGEST_CUTOFF)
+
+
+class _Conventions:
+    """What every essize command and the app share: boolean flags shown without a type
+    placeholder (typer's rich help gives every flag, ``--help`` too, a ``<bool>``), and
+    suggestions only for near matches."""
+
+    def get_params(self, ctx: Any) -> list[Any]:
+        params = super().get_params(ctx)          # type: ignore[misc]
+        for param in params:
+            if getattr(param, "is_flag", False) and not getattr(param, "count", False):
+                param.metavar = ""                # rich help: no "<bool>" after a flag
+        return params
+
+    def parse_args(self, ctx: Any, args: list[str]) -> list[str]:
+        try:
+            return super().parse_args(ctx, args)  # type: ignore[misc]
+        except Exception as exc:
+            if type(exc).__name__ == "NoSuchOption":
+                opts = [o for p in super().get_params(ctx)   # type: ignore[misc]
+                        for o in (*p.opts, *p.secondary_opts) if o.startswith("--")]
+                exc.possibilities = _near(exc.option_name, opts)  # type: ignore[attr-defined]
+            raise
+
+
+class EssizeCommand(_Conventions, TyperCommand):
+    """A command of essize (see :class:`_Conventions`)."""
+
+
+class EssizeGroup(_Conventions, TyperGroup):
+    """The essize app (see :class:`_Conventions`); a mistyped command is answered with
+    the near commands only."""
+
+    def resolve_command(self, ctx: Any, args: list[str]) -> Any:
+        try:
+            return self._click_resolve_command(ctx, args)
+        except Exception as exc:
+            if type(exc).__name__ == "UsageError" and args:
+                near = _near(args[0], self.commands)
+                if near:
+                    exc.message = (exc.message.rstrip(".") + ". Did you mean "  # type: ignore
+                                   + ", ".join(repr(m) for m in near) + "?")
+            raise
+
 
 app = typer.Typer(
     name="essize",
     help="Size wayside energy storage and reversible substations for DC rail.",
+    epilog=EXIT_CODES,
     no_args_is_help=True,
-    add_completion=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
+    cls=EssizeGroup,
+    suggest_commands=False,
     pretty_exceptions_enable=False,
 )
+
+
+def command(name: str, epilog: str = EXIT_CODES) -> Callable[[Callable], Callable]:
+    """``app.command(name)`` with essize's conventions and the exit codes in its help."""
+    return app.command(name, cls=EssizeCommand, epilog=epilog)
 
 _state = {"debug": False}
 # wide tables when piped or captured (rich would assume 80 columns); a terminal sets its own
@@ -101,6 +171,24 @@ def _warned(study: Study) -> Study:
     return study
 
 
+def show_progress(as_json: bool) -> bool:
+    """Whether to draw progress: only on a terminal (stderr a tty, not a pipe or a file,
+    whatever FORCE_COLOR says) and never with ``--json``."""
+    isatty = getattr(sys.stderr, "isatty", None)
+    return not as_json and bool(isatty and isatty()) and err.is_terminal
+
+
+@contextmanager
+def progress_for(as_json: bool) -> Iterator[Progress]:
+    """A :class:`essize.progress.RichProgress` on stderr for the span of a command when
+    :func:`show_progress`, else :data:`essize.progress.NO_PROGRESS`."""
+    if not show_progress(as_json):
+        yield NO_PROGRESS
+        return
+    with RichProgress(err) as bar:
+        yield bar
+
+
 def _print_json(obj: object) -> None:
     sys.stdout.write(json.dumps(obj, indent=2, allow_nan=False) + "\n")
 
@@ -118,7 +206,7 @@ def _emit(payload: dict, tables: Callable[[], list], written: list[Path],
         out.print(f"wrote {len(written)} file{'s' if len(written) > 1 else ''} to {out_dir}")
 
 
-@app.command("regen")
+@command("regen")
 def regen_cli(
     study: StudyArg = None,
     convention: Annotated[Convention | None, typer.Option(
@@ -145,7 +233,7 @@ def regen_cli(
             out.print(regen_table(result, s.name or (study.stem if study else "paper-case")))
 
 
-@app.command("timetable")
+@command("timetable")
 def timetable_cli(
     study: Annotated[Path, typer.Argument(help="Study YAML file with line: and timetable:.")],
     overrides: SetOpt = None,
@@ -172,7 +260,7 @@ def timetable_cli(
               written, out_dir, as_json)
 
 
-@app.command("profile")
+@command("profile")
 def profile_cli(
     study: Annotated[Path, typer.Argument(
         help="Study YAML with line:, timetable:, supply: (or run:, line:, supply: for a "
@@ -188,12 +276,16 @@ def profile_cli(
     from essize.report import profile_tables, write_profile_outputs
 
     with errors_to_exit():
-        result = profile(_load(study, overrides, warn=True))
-        written = write_profile_outputs(result, out_dir) if out_dir is not None else []
+        s = _load(study, overrides, warn=True)
+        with progress_for(as_json) as bar:
+            result = profile(s, progress=bar)
+            if out_dir is not None:
+                bar.stage("writing the outputs")
+            written = write_profile_outputs(result, out_dir) if out_dir is not None else []
         _emit(result.to_dict(), lambda: profile_tables(result), written, out_dir, as_json)
 
 
-@app.command("size")
+@command("size")
 def size_cli(
     study: Annotated[Path, typer.Argument(help="Study YAML with line:, timetable:, supply: "
                                           "and sizing:.")],
@@ -211,12 +303,16 @@ def size_cli(
     from essize.sizing import size
 
     with errors_to_exit():
-        result = size(_load(study, overrides, warn=True), solver=solver)
-        written = write_sizing_outputs(result, out_dir) if out_dir is not None else []
+        s = _load(study, overrides, warn=True)
+        with progress_for(as_json) as bar:
+            result = size(s, solver=solver, progress=bar)
+            if out_dir is not None:
+                bar.stage("writing the outputs")
+            written = write_sizing_outputs(result, out_dir) if out_dir is not None else []
         _emit(result.to_dict(), lambda: sizing_tables(result), written, out_dir, as_json)
 
 
-@app.command("evaluate")
+@command("evaluate")
 def evaluate_cli(
     study: Annotated[Path, typer.Argument(help="Study YAML with line:, timetable:, supply: "
                                           "and sizing: (the costs and technologies).")],
@@ -241,7 +337,8 @@ def evaluate_cli(
             raise ConfigError([Problem("sizing", MISSING, "a sizing: block (the plan's "
                                        "costs and technologies)")], study=str(study))
         p = load_plan(plan, s)
-        ev = evaluate(s, p)
+        with progress_for(as_json) as bar:
+            ev = evaluate(s, p, progress=bar)
         written = write_evaluation(ev, out_dir) if out_dir is not None else []
         _emit(ev.to_dict(), lambda: [evaluation_table(ev, p.name or plan.stem)], written,
               out_dir, as_json)
@@ -251,18 +348,9 @@ SolverOpt = Annotated[str, typer.Option(
     "--solver", help="CVXPY solver (an installed one, e.g. CLARABEL, HIGHS, SCS).")]
 
 
-@contextmanager
-def _stages() -> Iterator[Callable[[str], None]]:
-    """A spinner on stderr naming the running stage (nothing when stderr is not a
-    terminal)."""
-    if not err.is_terminal:
-        yield lambda _stage: None
-        return
-    with err.status("starting") as status:
-        yield lambda stage: status.update(f"{stage} ...")
 
 
-@app.command("run")
+@command("run")
 def run_cli(
     study: Annotated[Path | None, typer.Argument(
         help="Study YAML; default: the bundled example metro.", show_default=False)] = None,
@@ -283,8 +371,10 @@ def run_cli(
     with errors_to_exit():
         path = study if study is not None else default_run_study_path()
         s = _warned(load_study(path, overrides or []))
-        with _stages() as say:
-            result = run_study(s, solver=solver, progress=say)
+        with progress_for(as_json) as bar:
+            result = run_study(s, solver=solver, progress=bar)
+            if out_dir is not None:
+                bar.stage("writing the report")
             written = (write_run(result, out_dir, source=path, solver=solver,
                                  overrides=overrides or [])
                        if out_dir is not None else [])
@@ -304,15 +394,26 @@ def _clean(obj):
     return clean(obj)
 
 
-@app.command("validate")
+@command("validate")
 def validate_cli(
     study: Annotated[Path, typer.Argument(help="Study YAML file to check.")],
     overrides: SetOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
-    """Check a study (keys, types, values, cross-key consistency) without running it."""
+    """Check a study (keys, types, values, cross-key consistency) without running it.
+
+    With --json: {"valid": true, "study", "blocks", "commands", "warnings"}, or on an
+    invalid study {"valid": false, "study", "problems": [{"path", "value", "expected",
+    "line", "source"}]} and exit code 2.
+    """
     with errors_to_exit():
-        s = _load(study, overrides, warn=not as_json)
+        try:
+            s = _load(study, overrides, warn=not as_json)
+        except ConfigError as exc:
+            if not as_json:
+                raise
+            _print_json(invalid_json(exc, study))
+            raise typer.Exit(2) from None
         blocks = [b for b in ("run", "line", "timetable", "supply", "scenarios", "sizing")
                   if getattr(s, b) is not None]
         stages = (["regen"] if s.run is not None else []) + (
@@ -329,7 +430,25 @@ def validate_cli(
                       f"{', '.join('essize ' + c for c in stages) or 'nothing yet'}")
 
 
-@app.command("init")
+def invalid_json(exc: ConfigError, study: Path | None = None) -> dict[str, Any]:
+    """The JSON of ``validate --json`` for an invalid study: every problem with its
+    ``path`` (dotted key), ``value`` (as written; null when missing), ``expected``,
+    ``line`` (1-based, null when unknown) and ``source`` (file or ``--set``)."""
+    def value(v: object) -> object:
+        if v is MISSING:
+            return None
+        try:
+            json.dumps(v, allow_nan=False)
+            return v
+        except (TypeError, ValueError):
+            return str(v)
+
+    return {"valid": False, "study": str(study) if study is not None else exc.study,
+            "problems": [{"path": p.path, "value": value(p.value), "expected": p.expected,
+                          "line": p.line, "source": p.source} for p in exc.problems]}
+
+
+@command("init")
 def init_cli(
     path: Annotated[Path, typer.Argument(help="Where to write the template study.")] = Path(
         "study.yaml"),
@@ -347,7 +466,7 @@ def init_cli(
         out.print(f"wrote {path}; check it with: essize validate {path}")
 
 
-@app.command("compare")
+@command("compare")
 def compare_cli(
     studies: Annotated[list[Path], typer.Argument(
         help="Study YAML files, or folders written by essize run --out.")],
@@ -361,13 +480,14 @@ def compare_cli(
     from essize.compare import compare, compare_table, write_compare
 
     with errors_to_exit():
-        frame = compare(studies, overrides or [], solver=solver)
+        with progress_for(as_json) as bar:
+            frame = compare(studies, overrides or [], solver=solver, progress=bar)
         written = write_compare(frame, out_dir) if out_dir is not None else []
         _emit({"studies": _clean(frame.to_dict(orient="index"))},
               lambda: [compare_table(frame)], written, out_dir, as_json)
 
 
-@app.command("sensitivity")
+@command("sensitivity")
 def sensitivity_cli(
     study: Annotated[Path, typer.Argument(help="Study YAML file (the base case).")],
     vary: Annotated[list[str], typer.Option(
@@ -387,14 +507,14 @@ def sensitivity_cli(
     with errors_to_exit():
         base = _load(study, overrides, warn=True)
         ranges = parse_vary(vary)
-        with _stages() as say:
-            result = sensitivity(base, ranges, solver=solver, progress=say)
+        with progress_for(as_json) as bar:
+            result = sensitivity(base, ranges, solver=solver, progress=bar)
         written = write_tornado(result, out_dir) if out_dir is not None else []
         _emit(_clean(result.to_dict()), lambda: sensitivity_table(result), written, out_dir,
               as_json)
 
 
-@app.command("sweep")
+@command("sweep", epilog=SWEEP_EXIT_CODES)
 def sweep_cli(
     study: Annotated[Path, typer.Argument(help="Study YAML file (the base of every variant).")],
     grid: Annotated[Path | None, typer.Option(
@@ -419,7 +539,8 @@ def sweep_cli(
     as_json: JsonOpt = False,
 ) -> None:
     """Batch study: one result row per variant (inputs varied, key results); a failing
-    variant gets its error in its row and the batch goes on."""
+    variant gets its error in its row and the batch goes on; the exit code is then 1, once
+    every row is written."""
     from essize.sweep import (
         run_sweep,
         variants_from_cases,
@@ -439,11 +560,12 @@ def sweep_cli(
         base = _load(study, [], warn=True)
         variants = (variants_from_grid(grid) if grid else variants_from_cases(cases)
                     if cases else variants_from_sets(values or []))
-        frame = run_sweep(base, variants, out=out_file, workers=workers,
-                          scheduler=scheduler, progress=err.is_terminal and not as_json,
-                          solver=solver)
+        with progress_for(as_json) as bar:
+            frame = run_sweep(base, variants, out=out_file, workers=workers,
+                              scheduler=scheduler, progress=bar, solver=solver)
         written = [out_file] if out_file is not None else []
         ok = int((frame["status"] == "ok").sum())
+        failed = len(frame) - ok
 
         def tables() -> list:
             from rich.table import Table
@@ -461,11 +583,17 @@ def sweep_cli(
                             if isinstance(v, float) else str(v) for v in row))
             return [t]
 
-        _emit({"variants": _clean(frame.to_dict(orient="records"))}, tables,
-              [p for p in written if p is not None], out_file, as_json)
+        _emit({"variants": _clean(frame.to_dict(orient="records")), "failed": failed},
+              tables, [p for p in written if p is not None], out_file, as_json)
+    if failed:
+        where = f" (in {out_file})" if out_file is not None else ""
+        err.print(f"[bold red]error:[/] {failed} of {len(frame)} variant"
+                  f"{'s' if len(frame) > 1 else ''} failed; their errors are in their rows"
+                  f"{escape(where)}")
+        raise typer.Exit(1)
 
 
-@app.command("paper")
+@command("paper")
 def paper_cli(
     out_dir: Annotated[Path | None, typer.Option(
         "--out", help="Write the data behind Figs. 6-13 (CSV) and plots (PNG) here.",

@@ -10,6 +10,7 @@ from rich.table import Table
 
 from essize.config import load_study
 from essize.errors import ConfigError, Problem
+from essize.progress import ProgressLike, prefixed
 
 # the figures shown by default (others are in the CSV and JSON)
 HEADLINE = ("regenerated_mwh_per_year", "burnt_mwh_per_year", "burnt_share_pct",
@@ -28,10 +29,11 @@ def _label(path: Path, taken: set[str]) -> str:
     return label
 
 
-def compare(items: list[Path], overrides: list[str], solver: str = "CLARABEL"
-            ) -> pd.DataFrame:
+def compare(items: list[Path], overrides: list[str], solver: str = "CLARABEL",
+            progress: ProgressLike = None) -> pd.DataFrame:
     """One row per study (index: its label) with its key results; a study file is run
-    (``--set`` overrides apply to each), a folder of ``essize run --out`` is read."""
+    (``--set`` overrides apply to each), a folder of ``essize run --out`` is read.
+    ``progress`` (:mod:`essize.progress`): each run's stages, named ``[k/n] label: ...``."""
     from essize.pipeline import key_results
     from essize.runreport import read_summary
 
@@ -39,8 +41,9 @@ def compare(items: list[Path], overrides: list[str], solver: str = "CLARABEL"
         raise ConfigError([Problem("STUDIES", [str(p) for p in items],
                                    "at least two studies or run folders to compare")])
     rows, taken = {}, set()
-    for path in items:
+    for k, path in enumerate(items, start=1):
         label = _label(path, taken)
+        step = prefixed(progress, f"[{k}/{len(items)}] {label}")
         if path.is_dir():
             if not (path / "summary.json").is_file():
                 raise ConfigError([Problem("STUDIES", str(path), "a study file, or a folder "
@@ -48,9 +51,11 @@ def compare(items: list[Path], overrides: list[str], solver: str = "CLARABEL"
             if overrides:
                 raise ConfigError([Problem("--set", overrides, "no --set with run folders "
                                            "(their results are fixed)")])
+            step.stage("read from its run folder")
             rows[label] = read_summary(path)["key_results"]
         else:
-            rows[label] = key_results(load_study(path, overrides), solver=solver)
+            rows[label] = key_results(load_study(path, overrides), solver=solver,
+                                      progress=step)
     return pd.DataFrame.from_dict(rows, orient="index")
 
 

@@ -9,14 +9,12 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 from essize.config import Study
 from essize.errors import MISSING, ConfigError, Problem
-
-Progress = Callable[[str], None]
+from essize.progress import ProgressLike, as_progress
 
 
 @dataclass(frozen=True)
@@ -36,16 +34,19 @@ class RunResult:
 
 
 def run_study(study: Study, *, solver: str = "CLARABEL", verify: bool = True,
-              progress: Progress | None = None) -> RunResult:
+              progress: ProgressLike = None) -> RunResult:
     """Timetable, network, profiles, sizing and verification of a study with ``line:``,
     ``timetable:`` and ``supply:`` blocks (``sizing:`` optional; without it the run ends
-    with the profiles). ``progress`` is told the name of each stage as it starts."""
+    with the profiles). ``progress`` (:mod:`essize.progress`; or a callable told each
+    stage's name) hears the stages: the timetable, the network simulations (a count of
+    scenarios x periods), the sizing's programs (a count of alternatives), each
+    network-consistent alternative's iterations, the verification."""
     from essize.profiles import profile_cached
     from essize.regen import regen
     from essize.sizing import _sites, size
     from essize.timetable import timetable
 
-    say = progress or (lambda _stage: None)
+    p = as_progress(progress)
     missing = [b for b in ("line", "timetable", "supply") if getattr(study, b) is None]
     if missing:
         raise ConfigError([Problem(b, MISSING, "a block of that name (the pipeline needs "
@@ -53,22 +54,21 @@ def run_study(study: Study, *, solver: str = "CLARABEL", verify: bool = True,
                           study=study.name or "<study>")
     t0 = time.perf_counter()
     run = regen(study) if study.run is not None else None
-    say("timetable and fleets")
+    p.stage("timetable and fleets")
     tt = timetable(study)
-    say("network and profiles")
     sites = _sites(study)[0] if study.sizing is not None else None
-    prof = profile_cached(study, sites, tt=tt if not study.scenarios else None)
+    prof = profile_cached(study, sites, tt=tt if not study.scenarios else None, progress=p)
     sized = None
     if study.sizing is not None:
-        say("sizing and verification" if verify else "sizing")
-        sized = size(study, solver=solver, verify=verify, prof=prof)
+        sized = size(study, solver=solver, verify=verify, prof=prof, progress=p)
     return RunResult(study, tt, prof, sized, run, time.perf_counter() - t0)
 
 
-def key_results(study: Study, *, solver: str = "CLARABEL", verify: bool = False
-                ) -> dict[str, Any]:
-    """One flat row of the study's key results (see :func:`_key_results`)."""
-    return run_study(study, solver=solver, verify=verify).key_results()
+def key_results(study: Study, *, solver: str = "CLARABEL", verify: bool = False,
+                progress: ProgressLike = None) -> dict[str, Any]:
+    """One flat row of the study's key results (see :func:`_key_results`); ``progress``
+    as in :func:`run_study`."""
+    return run_study(study, solver=solver, verify=verify, progress=progress).key_results()
 
 
 def _key_results(r: RunResult) -> dict[str, Any]:

@@ -43,6 +43,7 @@ from essize.config import (
 )
 from essize.errors import MISSING, ConfigError, Problem
 from essize.profiles import ProfileResult
+from essize.progress import ProgressLike, prefixed
 
 Positive = Annotated[float, Field(gt=0.0)]
 
@@ -322,10 +323,12 @@ def metered_peaks_kw(prof: ProfileResult, interval_s: float) -> np.ndarray:
 
 
 def evaluate(study: Study, plan: Plan, baseline: ProfileResult | None = None,
-             keep: bool = False) -> PlanEvaluation:
+             keep: bool = False, progress: ProgressLike = None) -> PlanEvaluation:
     """Simulate the plan in the study's network and value it against the network without
     it (``baseline``: that network's profile, simulated when not given). ``keep``: also
-    keep the simulation with the plan (``simulated``)."""
+    keep the simulation with the plan (``simulated``). ``progress``
+    (:mod:`essize.progress`): the network's stages, named for the network without the
+    plan, with it, and with the ESS sites bonded."""
     from essize.profiles import candidate_sites, profile_cached
     from essize.sizing import Economics
 
@@ -333,9 +336,11 @@ def evaluate(study: Study, plan: Plan, baseline: ProfileResult | None = None,
     if problems:
         raise ConfigError(problems, study=study.name or "<study>")
     sites = candidate_sites(study)
-    base = baseline or profile_cached(study, sites)
-    with_plan = profile_cached(study_with_plan(study, plan), sites) if not plan.is_empty \
-        else base
+    base = baseline or profile_cached(study, sites,
+                                      progress=prefixed(progress, "without the plan"))
+    with_plan = profile_cached(study_with_plan(study, plan), sites,
+                               progress=prefixed(progress, "with the plan")) \
+        if not plan.is_empty else base
     econ = Economics.from_sizing(study)
     # an ESS node bonds both tracks at its site (its feeders reach both conductor rails):
     # that alone lowers the conductor losses, as a cross bond would without storage, so
@@ -344,7 +349,8 @@ def evaluate(study: Study, plan: Plan, baseline: ProfileResult | None = None,
     bonded = bonded_study(study, [e.site for e in plan.ess])
     if bonded is not study:
         e_base = network_energies(base)
-        base = profile_cached(bonded, sites)
+        base = profile_cached(bonded, sites,
+                              progress=prefixed(progress, "without the plan, ESS sites bonded"))
         bonding = e_base["drawn"] - network_energies(base)["drawn"]
     else:
         bonding = 0.0

@@ -44,6 +44,7 @@ from essize.network import (
     close_balance,
     simulate_fleet,
 )
+from essize.progress import ProgressLike, as_progress
 from essize.timetable import Fleet, TimetableResult, run_fleet, timetable
 from essize.workers import map_runs
 
@@ -259,15 +260,18 @@ def timetable_cached(study: Study) -> TimetableResult:
 
 
 def profile_cached(study: Study, sites: pd.DataFrame | None = None,
-                   tt: TimetableResult | None = None) -> ProfileResult:
+                   tt: TimetableResult | None = None, progress: ProgressLike = None
+                   ) -> ProfileResult:
     """:func:`profile`, reused when only the economics (or the name) changed since a
     recent call in this process: a sweep over prices and costs then re-solves the sizing
-    without simulating the network again."""
+    without simulating the network again. ``progress``: as in :func:`profile` (a reused
+    result is the stage ``network and profiles (reused)``)."""
     key = physics_key(study, sites)
     if key in _CACHE:
         _CACHE.move_to_end(key)
+        as_progress(progress).stage("network and profiles (reused)")
         return dataclasses.replace(_CACHE[key], study=study)
-    result = profile(study, tt=tt, sites=sites)
+    result = profile(study, tt=tt, sites=sites, progress=progress)
     _CACHE[key] = result
     while len(_CACHE) > CACHE_SIZE:
         _CACHE.popitem(last=False)
@@ -275,12 +279,18 @@ def profile_cached(study: Study, sites: pd.DataFrame | None = None,
 
 
 def profile(study: Study, tt: TimetableResult | None = None,
-            sites: pd.DataFrame | None = None) -> ProfileResult:
+            sites: pd.DataFrame | None = None, progress: ProgressLike = None
+            ) -> ProfileResult:
     """Timetable, network and per-site profiles of a study, for each of its load
     scenarios (see the module docstring). ``tt``: the timetable of the study as given
     (used when it has no scenarios block); ``sites``: the candidate sites to attribute to
-    (rows of :func:`candidate_sites`; default all of them)."""
+    (rows of :func:`candidate_sites`; default all of them); ``progress``
+    (:mod:`essize.progress`): the stage ``network and profiles``, counted in scenarios x
+    periods, advanced as each scenario's simulations finish."""
     scenarios = study.scenario_list
+    n_periods = len(study.timetable.periods) if study.timetable is not None else 1
+    bar = as_progress(progress)
+    bar.stage("network and profiles", total=len(scenarios) * n_periods)
     sites = candidate_sites(study) if sites is None else sites.reset_index(drop=True)
     several = len(scenarios) > 1
     frames, period_frames, runs = [], [], {}
@@ -294,6 +304,7 @@ def profile(study: Study, tt: TimetableResult | None = None,
             first_tt = first_tt or sc_tt
             fleets = sc_tt.fleets
         prof, periods, sc_runs = _profile_scenario(variant, fleets, sites)
+        bar.advance(n_periods)
         key = {name: f"{sc.name}/{name}" if several else name for name in sc_runs}
         periods["run"] = periods["run"].map(key)
         runs.update({key[name]: run for name, run in sc_runs.items()})

@@ -4,7 +4,6 @@ at the base; the swing of each result is ranked and drawn as a tornado."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -15,6 +14,7 @@ from rich.table import Table
 
 from essize.config import Study, study_with
 from essize.errors import ConfigError, Problem
+from essize.progress import ProgressLike, prefixed
 
 # the results whose swings are ranked (the first ranks the table)
 OUTPUTS = ("regenerated_mwh_per_year", "burnt_mwh_per_year", "both_energy_kwh",
@@ -64,24 +64,27 @@ class SensitivityResult:
 
 
 def sensitivity(base: Study, ranges: dict[str, tuple[Any, Any]], *, solver: str = "CLARABEL",
-                progress: Callable[[str], None] | None = None) -> SensitivityResult:
+                progress: ProgressLike = None) -> SensitivityResult:
     """Run the base case and each key at its low and high value (sizing without
     verification); every variant is validated like a study file first, so a bad range
-    fails before anything runs."""
+    fails before anything runs. ``progress`` (:mod:`essize.progress`; or a callable told
+    the stage names): each run's stages, named ``[k/n] key = value: ...`` (``base case``
+    for the first)."""
     from essize.pipeline import key_results
 
-    say = progress or (lambda _s: None)
     variants = {(key, side): study_with(base, {key: value})
                 for key, (lo, hi) in ranges.items() for side, value in (("low", lo),
                                                                          ("high", hi))}
-    say("base case")
-    ref = key_results(base, solver=solver)
+    n = 1 + len(variants)
+    ref = key_results(base, solver=solver, progress=prefixed(progress, f"[1/{n}] base case"))
+    k = 1
     rows = []
     for key, (lo, hi) in ranges.items():
         row: dict[str, Any] = {"key": key, "low": lo, "high": hi}
         for side in ("low", "high"):
-            say(f"{key} = {lo if side == 'low' else hi}")
-            res = key_results(variants[(key, side)], solver=solver)
+            k += 1
+            step = prefixed(progress, f"[{k}/{n}] {key} = {lo if side == 'low' else hi}")
+            res = key_results(variants[(key, side)], solver=solver, progress=step)
             for out in OUTPUTS:
                 row[f"{out}_{side}"] = res.get(out)
         for out in OUTPUTS:

@@ -23,7 +23,7 @@ import itertools
 import json
 import logging
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from contextlib import ExitStack, contextmanager, nullcontext
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +34,7 @@ from essize.config import Study, study_with
 from essize.errors import MISSING, ConfigError, Problem
 from essize.io import write_file_atomic
 from essize.pipeline import key_results
+from essize.progress import Progress, ProgressLike, RichProgress, as_progress
 
 Variant = dict[str, Any]
 Row = dict[str, Any]
@@ -588,24 +589,15 @@ def _run_dask(tasks: list[Mapping[str, Any]], study: Study, solver: str,
             finish(row)
 
 
-def _bar(progress: bool, total: int) -> Any:
-    if not progress:
-        return nullcontext(None)
-    from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-
-    bar = Progress(TextColumn("sweep"), BarColumn(), MofNCompleteColumn(),
-                   TextColumn("variants"), TimeElapsedColumn(), TimeRemainingColumn(),
-                   console=Console(stderr=True))
-    bar.add_task("sweep", total=total)
-    return bar
+@contextmanager
+def _progress(progress: bool | ProgressLike) -> Iterator[Progress]:
+    """``progress`` as a :class:`essize.progress.Progress`: True -> a rich display on
+    stderr (for the span of the sweep), False -> none."""
+    if progress is True:
+        with RichProgress() as bar:
+            yield bar
+        return
+    yield as_progress(None if progress is False else progress)
 
 
 def study_hash(study: Study) -> str:
@@ -617,7 +609,7 @@ def study_hash(study: Study) -> str:
 
 def run_sweep(study: Study, variants: Sequence[Mapping[str, Any]], *,
               out: str | Path | None = None, workers: int | None = None,
-              scheduler: str | None = None, progress: bool = False,
+              scheduler: str | None = None, progress: bool | ProgressLike = False,
               solver: str = "CLARABEL", evaluate: Evaluate | None = None) -> pd.DataFrame:
     """Evaluate every variant of ``study``; one row per variant, in the order of
     ``variants``.
@@ -640,7 +632,8 @@ def run_sweep(study: Study, variants: Sequence[Mapping[str, Any]], *,
         each); default: sequentially in this process
     scheduler : run on the running Dask cluster at this address (``tcp://host:port``); its
         workers need the same essize installed
-    progress : show a progress bar on stderr
+    progress : True: a progress bar on stderr; or an :class:`essize.progress.Progress`
+        (the stage ``sweep: variants``, advanced as each variant finishes)
     solver : the convex solver of the sizing
     evaluate : changed study -> mapping of results, instead of ``key_results``; picklable
         (module-level) for a Dask run
@@ -673,14 +666,15 @@ def run_sweep(study: Study, variants: Sequence[Mapping[str, Any]], *,
         found = [done.get(vid) or (stale.get(vid) if with_stale else None) for vid in ids]
         return [row for row in found if row is not None]
 
-    with _bar(progress, len(tasks)) as bar:
+    with _progress(progress) as bar:
+        bar.stage("sweep: variants", total=len(tasks))
+
         def finish(row: Row) -> None:
             row = {**row, "study_hash": base}
             done[row["variant_id"]] = row
             if out is not None:
                 _write(out, _frame(rows(with_stale=True) + others, keys))
-            if bar is not None:
-                bar.advance(bar.task_ids[0])
+            bar.advance()
 
         if tasks and workers is None and scheduler is None:
             _run_here(tasks, study, solver, evaluate, finish)

@@ -84,6 +84,7 @@ from essize.config import Study, scenario_study, study_with
 from essize.errors import ConvergenceError, SolverError
 from essize.network import NetworkModel, NetworkRun, simulate_fleet
 from essize.profiles import ProfileResult, timetable_cached
+from essize.progress import NO_PROGRESS, as_progress
 from essize.sizing.joint import MeterWindow, meter_window, solve_joint
 from essize.timetable import run_fleet
 from essize.workers import map_runs
@@ -318,7 +319,7 @@ def _bounds(sol: Any, n_techs: int, ess: bool, inv: bool, step_kw: float,
 def couple(study: Study, name: str, start: Any, labels: dict[str, tuple[str | None,
                                                                          str | None]],
            base: ProfileResult, econ: Any, solver: str, stats: dict[str, Any],
-           start_evaluation: Any = None) -> Coupled:
+           start_evaluation: Any = None, progress: Any = None) -> Coupled:
     """Size one alternative with the network in the loop (the module docstring), from
     ``start`` (an :class:`essize.sizing.AlternativeResult`: the nearest-site optimum, or
     another alternative's network-consistent plan). ``labels``: every candidate site of
@@ -328,7 +329,9 @@ def couple(study: Study, name: str, start: Any, labels: dict[str, tuple[str | No
     The sizes at fixed controller thresholds first; then each threshold the alternative
     uses (inverter on, ESS charge, ESS discharge) is moved by ``THRESHOLD_STEP`` of the
     span between the highest no-load voltage and the regeneration limit while the network
-    says the plan earns more, and the sizes are sized again at the thresholds found."""
+    says the plan earns more, and the sizes are sized again at the thresholds found.
+    ``progress`` (:mod:`essize.progress`): a stage per loop, advanced as each iteration
+    starts (the one running is shown)."""
     from essize.plans import bonded_study, evaluate, plan_of
     from essize.profiles import profile_cached
     from essize.sizing import AlternativeResult, controller_thresholds
@@ -352,10 +355,16 @@ def couple(study: Study, name: str, start: Any, labels: dict[str, tuple[str | No
     # never below it
     candidates: list[Coupled] = [best] if start_evaluation is not None else []
     log: list[Iteration] = []
-    loop = _Loop(study, name, labels, base, reference, econ, solver, stats, candidates, log)
+    bar = as_progress(progress)
+    loop = _Loop(study, name, labels, base, reference, econ, solver, stats, candidates, log,
+                 bar)
+    bar.stage(f"{name}: network-consistent sizing, iterations", total=MAX_ITERATIONS)
     best = loop.run(best, MAX_ITERATIONS)
+    bar.stage(f"{name}: controller thresholds")
     moved = _move_thresholds(study, best, labels, base, log)
     if moved is not best:
+        bar.stage(f"{name}: sizing at the thresholds found, iterations",
+                  total=THRESHOLD_ITERATIONS)
         best = loop.run(moved, THRESHOLD_ITERATIONS, rho=THRESHOLD_RHO, predict_centre=True)
     # the best agreeing plan if it is close to the best simulated one; else the best, with
     # its latest prediction (from the linearisation nearest to it; the disagreement is
@@ -379,6 +388,7 @@ class _Loop:
     stats: dict[str, Any]
     candidates: list[Coupled]
     log: list[Iteration]
+    progress: Any = NO_PROGRESS
 
     def solve_all(self, best: Coupled, datas: dict[str, Any], meters: list[MeterWindow],
                   step_kw: float, step_kwh: float) -> tuple[Any, Any]:
@@ -446,6 +456,7 @@ class _Loop:
         from essize.sizing import SiteData
 
         for n_iter in range(iterations):
+            self.progress.advance()
             current = best.alternative.sites
             scale = probe_scale(current) if current else MIN_PROBE_KW
             step_kw, step_kwh = rho * scale, rho * scale * PROBE_SECONDS / 3600.0

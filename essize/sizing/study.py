@@ -21,6 +21,7 @@ from essize.profiles import (
     profile_cached,
     reattribute,
 )
+from essize.progress import ProgressLike, as_progress
 from essize.sizing.economics import Economics
 from essize.sizing.program import (
     DEFAULT_SOLVER,
@@ -199,15 +200,20 @@ def _sites(study: Study) -> tuple[pd.DataFrame, list[str], list[str]]:
 
 
 def size(study: Study, solver: str = DEFAULT_SOLVER, verify: bool = True,
-         prof: ProfileResult | None = None) -> SizingResult:
+         prof: ProfileResult | None = None, progress: ProgressLike = None) -> SizingResult:
     """Size ESS and inverters for every alternative of ``study.sizing``; verify the best
     in the network simulation (see the module docstring).
 
     Each alternative attributes the burnt energy to its own candidate devices (the ESS
     sites for ``ess``, the inverter sites for ``reversible``, both for ``both``), nearest
     first, from the same network runs (:func:`essize.profiles.reattribute`).
+
+    ``progress`` (:mod:`essize.progress`) hears the stages: the network (when ``prof`` is
+    not given), the sites' programs (counted in alternatives), each network-consistent
+    alternative's iterations (:func:`essize.sizing.coupling.couple`), the verification.
     """
     name = study.name or "<study>"
+    bar = as_progress(progress)
     if study.sizing is None:
         raise ConfigError([Problem("sizing", MISSING, "a sizing: block")], study=name)
     if solver.upper() not in cp.installed_solvers():
@@ -215,7 +221,7 @@ def size(study: Study, solver: str = DEFAULT_SOLVER, verify: bool = True,
                                    + ", ".join(cp.installed_solvers()))], study=name)
     solver = solver.upper()
     sites, ess_sites, inv_sites = _sites(study)
-    prof = prof or profile_cached(study, sites)
+    prof = prof or profile_cached(study, sites, progress=bar)
     key = physics_key(study, sites)
     forward_ac, _, forward_dc = supply_energy(prof)
     econ = dataclasses.replace(Economics.from_sizing(study),
@@ -253,15 +259,17 @@ def size(study: Study, solver: str = DEFAULT_SOLVER, verify: bool = True,
             stats["problems"] += 1
         return {s: sols[s] for s in chosen["site"]}, datas
 
+    bar.stage("sizing: the sites' programs", total=len(study.sizing.alternatives))
     for alt in study.sizing.alternatives:
         own = {"none": [], "ess": ess_sites, "reversible": inv_sites,
                "both": list(dict.fromkeys([*ess_sites, *inv_sites]))}[alt]
         results[alt], site_data[alt] = solve_among(alt, own) if own else ({}, {})
+        bar.advance()
     alts = {a: AlternativeResult(a, results[a], econ) for a in study.sizing.alternatives}
     in_loop = [a for a in study.sizing.network_in_loop if a in alts]
     if in_loop:
         coupled = _couple_all(study, alts, in_loop, ess_sites, inv_sites, prof, econ,
-                              solver, stats)
+                              solver, stats, bar)
         alts.update({a: c.alternative for a, c in coupled.items()})
         site_data.update({a: c.site_data for a, c in coupled.items()})
         taken = (_substitute_both(alts, econ) if "both" in alts and "both" not in coupled
@@ -273,6 +281,7 @@ def size(study: Study, solver: str = DEFAULT_SOLVER, verify: bool = True,
         if taken is not None:
             worth["both"] = worth[taken]
         best = _best(worth)
+        _verifying(bar, verify)
         verification, checked = (_coupled_verification(study, alts, coupled, best, prof)
                                  if verify else (None, None))
         return SizingResult(study, alts, best, stats, verification, site_data, prof,
@@ -280,9 +289,15 @@ def size(study: Study, solver: str = DEFAULT_SOLVER, verify: bool = True,
     if "both" in alts:
         _substitute_both(alts, econ)
     best = _best({a: alts[a].net_benefit_eur for a in alts})
+    _verifying(bar, verify)
     verification, checked = (verify_sizing(study, alts, best, sites, prof, keep=True)
                              if verify else (None, None))
     return SizingResult(study, alts, best, stats, verification, site_data, prof, checked)
+
+
+def _verifying(progress: Any, verify: bool) -> None:
+    if verify:
+        progress.stage("verification in the network")
 
 
 def _substitute_both(alts: dict[str, AlternativeResult], econ: Economics) -> str | None:
@@ -309,7 +324,8 @@ def _best(worth: dict[str, float]) -> str:
 
 def _couple_all(study: Study, alts: dict[str, AlternativeResult], in_loop: list[str],
                 ess_sites: list[str], inv_sites: list[str], prof: ProfileResult,
-                econ: Economics, solver: str, stats: dict[str, Any]) -> dict[str, Any]:
+                econ: Economics, solver: str, stats: dict[str, Any],
+                progress: ProgressLike = None) -> dict[str, Any]:
     """The alternatives ``in_loop`` sized with the network in the loop
     (:func:`essize.sizing.coupling.couple`), from their nearest-site optimum; ``both`` from the
     better of the ``ess`` and ``reversible`` plans (so it is never below either)."""
@@ -325,14 +341,15 @@ def _couple_all(study: Study, alts: dict[str, AlternativeResult], in_loop: list[
     for alt, ess, inv in (("ess", True, False), ("reversible", False, True)):
         if alt in in_loop:
             out[alt] = couple(study, alt, alts[alt], labels(ess, inv), prof, econ, solver,
-                              stats)
+                              stats, progress=progress)
     if "both" in in_loop:
         done = [out[a] for a in ("ess", "reversible") if a in out]
         start = max(done, key=lambda c: c.evaluation.net_benefit_eur_per_year) if done \
             else None
         out["both"] = couple(study, "both", start.alternative if start else alts["both"],
                              labels(True, True), prof, econ, solver, stats,
-                             start_evaluation=start.evaluation if start else None)
+                             start_evaluation=start.evaluation if start else None,
+                             progress=progress)
     return out
 
 
