@@ -454,3 +454,255 @@ def test_paper_out_missing_parent(tmp_path: Path) -> None:
     target = tmp_path / "no" / "out"
     assert_usage_error(run("paper", "--out", target), "--out", "does not")
     assert files_in(tmp_path) == set()
+
+
+# --------------------------------------------------------------------------------------
+# conventions: -h, completion, flags, suggestions, exit codes, validate --json, sweep
+
+
+COMMANDS = ("regen", "timetable", "profile", "size", "evaluate", "run", "validate", "init",
+            "compare", "sensitivity", "sweep", "paper")
+
+
+def test_commands_listed_here_are_the_apps() -> None:
+    assert {c.name for c in app.registered_commands} == set(COMMANDS)
+
+
+@pytest.mark.parametrize("flag", ["-h", "--help"])
+def test_help_on_the_app_names_the_exit_codes(flag: str) -> None:
+    result = run(flag)
+    assert result.exit_code == 0, result.output
+    assert "Usage:" in result.stdout
+    assert "Commands" in result.stdout
+    assert "Exit codes: 0 done; 1 failure" in " ".join(result.stdout.split())
+    assert "2 bad input" in " ".join(result.stdout.split())
+
+
+@pytest.mark.parametrize("name", COMMANDS)
+def test_short_and_long_help_on_every_command(name: str) -> None:
+    short, long = run(name, "-h"), run(name, "--help")
+    assert short.exit_code == 0, short.output
+    assert short.stdout == long.stdout
+    text = " ".join(short.stdout.split())
+    assert f"{name} [OPTIONS]" in text
+    assert "Exit codes: 0" in text
+    assert "2 bad input" in text
+
+
+def test_sweep_help_says_a_failed_variant_exits_1() -> None:
+    text = " ".join(run("sweep", "-h").stdout.split())
+    assert "1 a variant failed (every row is written first" in text
+
+
+def _help_line(name: str, option: str) -> str:
+    lines = [ln for ln in run(name, "--help").stdout.splitlines()
+             if f" {option} " in f"{ln} "]
+    assert len(lines) == 1, lines
+    return lines[0]
+
+
+@pytest.mark.parametrize(("name", "option"), [("run", "--json"), ("run", "--help"),
+                                              ("init", "--force"), ("regen", "--json"),
+                                              ("sweep", "--json")])
+def test_boolean_flags_show_no_placeholder(name: str, option: str) -> None:
+    line = _help_line(name, option)
+    for placeholder in ("<bool>", "BOOLEAN", "<boolean>"):
+        assert placeholder not in line, line
+
+
+def test_options_with_values_keep_their_placeholder() -> None:
+    assert "<path>" in _help_line("run", "--out")
+    assert "KEY=VALUE" in _help_line("run", "--set")
+
+
+def test_shell_completion_is_available() -> None:
+    text = run("--help").stdout
+    assert "--install-completion" in text
+    assert "--show-completion" in text
+    result = run("--show-completion", "bash")
+    assert result.exit_code == 0, result.output
+    assert "_ESSIZE_COMPLETE" in result.stdout or "complete" in result.stdout
+
+
+def test_far_option_gets_no_suggestion() -> None:
+    result = run("run", "--bogus")
+    assert result.exit_code == 2
+    assert "No such option: --bogus" in result.output
+    assert "Possible options" not in result.output
+    assert "Did you mean" not in result.output
+    assert "--out" not in result.output.split("No such option")[1]
+
+
+def test_near_option_is_suggested() -> None:
+    result = run("run", "--ot")
+    assert result.exit_code == 2
+    assert "No such option: --ot (Possible options: --out)" in result.output
+
+
+def test_near_command_is_suggested_a_far_one_not() -> None:
+    near, far = run("rn"), run("bogus")
+    assert near.exit_code == far.exit_code == 2
+    assert "Did you mean 'run'?" in near.output
+    assert "No such command 'bogus'." in far.output
+    assert "Did you mean" not in far.output
+
+
+def test_validate_json_on_an_invalid_study(tmp_path: Path) -> None:
+    text = edited("  mass_t: 380", "  mass_t: -380").replace("  cars: ", "  # cars: ")
+    study = write(tmp_path, text)
+    result = run("validate", study, "--json")
+    assert result.exit_code == 2, result.output
+    d = json.loads(result.stdout)             # stdout is one JSON object
+    assert d["valid"] is False
+    assert d["study"] == str(study)
+    by_path = {p["path"]: p for p in d["problems"]}
+    assert set(by_path) == {"train.mass_t", "train.cars"}
+    assert by_path["train.mass_t"] == {"path": "train.mass_t", "value": -380,
+                                       "expected": "expected a number > 0.0",
+                                       "line": line_of(text, "mass_t: -380"),
+                                       "source": str(study)}
+    assert by_path["train.cars"]["value"] is None             # missing
+    assert by_path["train.cars"]["expected"] == "required key is missing"
+    assert isinstance(by_path["train.cars"]["line"], int)
+    assert result.stderr == ""
+
+
+def test_validate_json_on_a_valid_study(tmp_path: Path) -> None:
+    result = run("validate", write(tmp_path, BASE), "--json")
+    assert result.exit_code == 0, result.output
+    d = json.loads(result.stdout)
+    assert d["valid"] is True
+    assert d["blocks"] == ["run", "line", "supply"]
+
+
+def test_validate_without_json_on_an_invalid_study_is_a_message(tmp_path: Path) -> None:
+    study = write(tmp_path, edited("  mass_t: 380", "  mass_t: -380"))
+    assert_usage_error(run("validate", study), "train.mass_t", "-380")
+
+
+def _doubled_mass(study, **_kwargs) -> dict:
+    return {"double_mass_t": 2.0 * study.train.mass_t}
+
+
+def test_sweep_with_a_failing_variant_writes_every_row_and_exits_1(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import essize.sweep as sweep_module
+
+    monkeypatch.setattr(sweep_module, "key_results", _doubled_mass)
+    out = tmp_path / "sweep.csv"
+    result = run("sweep", write(tmp_path, BASE), "--set", "train.mass_t=300,-5,200",
+                 "--out", out)
+    assert result.exit_code == 1, result.output
+    assert "1 of 3 variants failed" in result.stderr
+    assert str(out) in " ".join(result.stderr.split())
+    with out.open(encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["train.mass_t"] for r in rows] == ["300", "-5", "200"]
+    assert [r["status"] for r in rows] == ["ok", "error", "ok"]
+    assert [r["double_mass_t"] for r in rows] == ["600.0", "", "400.0"]
+    assert "train.mass_t" in rows[1]["error"]
+
+
+def test_sweep_json_with_a_failing_variant_is_one_object_and_exit_1(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import essize.sweep as sweep_module
+
+    monkeypatch.setattr(sweep_module, "key_results", _doubled_mass)
+    result = run("sweep", write(tmp_path, BASE), "--set", "train.mass_t=300,-5", "--json")
+    assert result.exit_code == 1, result.output
+    d = json.loads(result.stdout)
+    assert d["failed"] == 1
+    assert [v["status"] for v in d["variants"]] == ["ok", "error"]
+    assert "1 of 2 variants failed" in result.stderr
+
+
+def test_sweep_without_failures_exits_0(tmp_path: Path,
+                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    import essize.sweep as sweep_module
+
+    monkeypatch.setattr(sweep_module, "key_results", _doubled_mass)
+    result = run("sweep", write(tmp_path, BASE), "--set", "train.mass_t=300,200", "--json")
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout)["failed"] == 0
+    assert "failed" not in result.stderr
+
+
+# --------------------------------------------------------------------------------------
+# progress: nothing when stderr is not a terminal (CliRunner, a pipe) or with --json
+
+STAGE_WORDS = ("network and profiles", "0:00:0", "\x1b[")
+
+
+def test_profile_on_a_pipe_shows_no_progress() -> None:
+    result = run("profile", "configs/paper-case.yaml")
+    assert result.exit_code == 0, result.output
+    for word in STAGE_WORDS:
+        assert word not in result.stderr
+    assert "Station 1" in result.stdout
+
+
+def test_profile_json_is_one_object_and_no_progress() -> None:
+    result = run("profile", "configs/paper-case.yaml", "--json")
+    assert result.exit_code == 0, result.output
+    d = json.loads(result.stdout)
+    assert "Station 1" in d["sites"]
+    for word in STAGE_WORDS:
+        assert word not in result.stderr
+
+
+def test_progress_only_on_a_terminal_and_never_with_json(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    import io
+
+    from essize import cli
+    from essize.progress import NO_PROGRESS, RichProgress
+
+    class Tty(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    monkeypatch.setattr(cli.sys, "stderr", Tty())
+    monkeypatch.setattr(cli.err, "_force_terminal", True)
+    assert cli.show_progress(as_json=False) is True
+    assert cli.show_progress(as_json=True) is False
+    with cli.progress_for(as_json=False) as bar:
+        assert isinstance(bar, RichProgress)
+    with cli.progress_for(as_json=True) as bar:
+        assert bar is NO_PROGRESS
+    monkeypatch.setattr(cli.sys, "stderr", io.StringIO())      # a pipe, FORCE_COLOR or not
+    assert cli.show_progress(as_json=False) is False
+
+
+# --------------------------------------------------------------------------------------
+# outputs respect the umask
+
+
+@pytest.fixture
+def umask():
+    import os
+
+    old = os.umask(0o022)
+
+    def set_to(mask: int) -> None:
+        os.umask(mask)
+
+    yield set_to
+    os.umask(old)
+
+
+@pytest.mark.parametrize(("mask", "dir_mode", "file_mode"), [(0o022, 0o755, 0o644),
+                                                             (0o077, 0o700, 0o600),
+                                                             (0o002, 0o775, 0o664)])
+def test_profile_out_and_csv_follow_the_umask(tmp_path: Path, umask, mask: int,
+                                              dir_mode: int, file_mode: int) -> None:
+    umask(mask)
+    out = tmp_path / "profile"
+    csv_file = tmp_path / "series.csv"
+    assert run("profile", "configs/paper-case.yaml", "--out", out).exit_code == 0
+    assert run("regen", "--csv", csv_file).exit_code == 0
+    assert out.stat().st_mode & 0o777 == dir_mode
+    files = [p for p in out.rglob("*") if p.is_file()]
+    assert len(files) >= 3
+    assert {p.stat().st_mode & 0o777 for p in files} == {file_mode}
+    assert {p.stat().st_mode & 0o777 for p in out.rglob("*") if p.is_dir()} <= {dir_mode}
+    assert csv_file.stat().st_mode & 0o777 == file_mode

@@ -1,0 +1,154 @@
+"""essize.progress: the protocol the library reports its stages to, its rich rendering on a
+(forced) terminal, and the stages run_study and the network-consistent sizing report."""
+
+from __future__ import annotations
+
+import re
+from io import StringIO
+
+import pytest
+from rich.console import Console
+
+from essize.progress import (
+    NO_PROGRESS,
+    Progress,
+    Recorder,
+    RichProgress,
+    as_progress,
+    prefixed,
+)
+
+ELAPSED = re.compile(r"\d+:\d\d:\d\d")
+
+
+def terminal() -> tuple[Console, StringIO]:
+    buffer = StringIO()
+    return Console(force_terminal=True, file=buffer, width=100, color_system=None), buffer
+
+
+def test_rich_progress_on_a_terminal_shows_stages_counts_and_elapsed_time() -> None:
+    console, buffer = terminal()
+    with RichProgress(console) as bar:
+        bar.stage("timetable and fleets")
+        bar.stage("network and profiles", total=4)
+        bar.advance(3)
+        bar.advance()
+        bar.stage("ess: network-consistent sizing, iterations", total=8)
+        bar.advance()
+    text = buffer.getvalue()
+    final = text.split("\x1b[2K")[-1]     # the last redraw: every stage, one line each
+    lines = [ln.strip() for ln in final.replace("\x1b[?25h", "").splitlines() if ln.strip()]
+    assert [re.split(r"\s{2,}| ━", ln)[0] for ln in lines] == [
+        "timetable and fleets", "network and profiles",
+        "ess: network-consistent sizing, iterations"]
+    assert "4/4" in lines[1]
+    assert "1/8" in lines[2]
+    assert all(ELAPSED.search(ln) for ln in lines), lines
+    assert "0/4" in text
+    assert "3/4" in text
+
+
+def test_rich_progress_on_a_file_prints_only_the_final_state() -> None:
+    buffer = StringIO()
+    with RichProgress(Console(file=buffer, width=100)) as bar:
+        bar.stage("sweep: variants", total=2)
+        bar.advance()
+        bar.advance()
+    text = buffer.getvalue()
+    assert text.count("sweep: variants") == 1
+    assert "2/2" in text
+    assert "1/2" not in text
+    assert "\x1b[" not in text
+
+
+def test_rich_progress_starts_no_thread() -> None:
+    """A second thread would keep the network simulations off the worker pool."""
+    import threading
+
+    before = threading.active_count()
+    console, _ = terminal()
+    with RichProgress(console) as bar:
+        bar.stage("network and profiles", total=1)
+        assert threading.active_count() == before
+        bar.advance()
+
+
+def test_as_progress() -> None:
+    assert as_progress(None) is NO_PROGRESS
+    rec = Recorder()
+    assert as_progress(rec) is rec
+    names: list[str] = []
+    p = as_progress(names.append)               # the earlier interface: stage names
+    p.stage("sizing", total=3)
+    p.advance(2)
+    assert names == ["sizing"]
+    assert isinstance(p, Progress)
+    with pytest.raises(TypeError, match="progress must be"):
+        as_progress(3)
+
+
+def test_prefixed_and_recorder() -> None:
+    rec = Recorder()
+    step = prefixed(rec, "[2/3] mass = 40")
+    step.stage("network and profiles", total=2)
+    step.advance()
+    step.advance()
+    rec.stage("done")
+    assert rec.events == [("stage", "[2/3] mass = 40: network and profiles", 2),
+                          ("advance", 1), ("advance", 1), ("stage", "done", None)]
+    assert rec.advances("[2/3] mass = 40: network and profiles") == 2
+    assert rec.advances("done") == 0
+    assert prefixed(None, "x") is NO_PROGRESS
+
+
+@pytest.fixture(scope="module")
+def recorded():
+    """run_study of the sizing tests' small line, ESS with the network in the loop."""
+    from essize.config import validate_study
+    from essize.pipeline import run_study
+    from tests.test_sizing import small_line_data
+
+    rec = Recorder()
+    result = run_study(validate_study(small_line_data(network=True)), progress=rec)
+    return rec, result
+
+
+def test_run_study_reports_its_stages_in_order(recorded) -> None:
+    rec, _ = recorded
+    assert rec.stages[:4] == ["timetable and fleets", "network and profiles",
+                              "sizing: the sites' programs",
+                              "ess: network-consistent sizing, iterations"]
+    assert rec.stages[-1] == "verification in the network"
+    assert "ess: controller thresholds" in rec.stages
+    totals = {e[1]: e[2] for e in rec.events if e[0] == "stage"}
+    assert totals["network and profiles"] == 1                # 1 scenario x 1 period
+    assert totals["sizing: the sites' programs"] == 2         # none, ess
+    assert rec.advances("network and profiles") == 1
+    assert rec.advances("sizing: the sites' programs") == 2
+
+
+def test_the_coupling_loop_reports_its_iterations(recorded) -> None:
+    from essize.sizing.coupling import MAX_ITERATIONS
+
+    rec, result = recorded
+    stage = "ess: network-consistent sizing, iterations"
+    assert ("stage", stage, MAX_ITERATIONS) in rec.events
+    done = rec.advances(stage)
+    # one advance as each iteration starts: every iteration of the first loop logs one
+    # entry (rho > 0) except one that stops it early (no gain in reach)
+    log = result.sizing.coupled["ess"].iterations
+    first_loop = next((k for k, it in enumerate(log) if it.rho == 0.0), len(log))
+    assert first_loop <= done <= min(first_loop + 1, MAX_ITERATIONS)
+    assert done >= 1
+
+
+def test_run_study_with_a_callable_hears_the_stage_names() -> None:
+    from essize.config import validate_study
+    from essize.pipeline import run_study
+    from tests.test_sizing import small_line_data
+
+    d = small_line_data()
+    del d["sizing"]
+    names: list[str] = []
+    run_study(validate_study(d), progress=names.append)
+    assert names == ["timetable and fleets", "network and profiles"]
