@@ -62,6 +62,7 @@ class _Conventions:
         try:
             return super().parse_args(ctx, args)  # type: ignore[misc]
         except Exception as exc:
+            # typer vendors click (typer._click, private): its NoSuchOption by name
             if type(exc).__name__ == "NoSuchOption":
                 opts = [o for p in super().get_params(ctx)   # type: ignore[misc]
                         for o in (*p.opts, *p.secondary_opts) if o.startswith("--")]
@@ -104,6 +105,7 @@ app = typer.Typer(
 def command(name: str, epilog: str = EXIT_CODES) -> Callable[[Callable], Callable]:
     """``app.command(name)`` with essize's conventions and the exit codes in its help."""
     return app.command(name, cls=EssizeCommand, epilog=epilog)
+
 
 _state = {"debug": False}
 # wide tables when piped or captured (rich would assume 80 columns); a terminal sets its own
