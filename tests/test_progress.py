@@ -152,3 +152,57 @@ def test_run_study_with_a_callable_hears_the_stage_names() -> None:
     names: list[str] = []
     run_study(validate_study(d), progress=names.append)
     assert names == ["timetable and fleets", "network and profiles"]
+
+
+def test_compare_names_each_run_with_its_count(tmp_path) -> None:
+    import json
+
+    from essize.compare import compare
+
+    folders = []
+    for name, mwh in (("base", 10.0), ("heavier", 12.5)):
+        folder = tmp_path / name
+        folder.mkdir()
+        (folder / "summary.json").write_text(json.dumps(
+            {"key_results": {"regenerated_mwh_per_year": mwh}}), encoding="utf-8")
+        folders.append(folder)
+    rec = Recorder()
+    frame = compare(folders, [], progress=rec)
+    assert rec.stages == ["[1/2] base: read from its run folder",
+                          "[2/2] heavier: read from its run folder"]
+    assert frame["regenerated_mwh_per_year"].tolist() == [10.0, 12.5]
+
+
+def test_sweep_reports_each_finished_variant() -> None:
+    from essize.config import load_study
+    from essize.sweep import run_sweep
+
+    rec = Recorder()
+    frame = run_sweep(load_study("configs/paper-case.yaml"),
+                      [{"train.mass_t": 200.0}, {"train.mass_t": -5}, {"train.mass_t": 260.0}],
+                      progress=rec, evaluate=_double_mass)
+    assert rec.events == [("stage", "sweep: variants", 3), ("advance", 1), ("advance", 1),
+                          ("advance", 1)]
+    assert frame["status"].tolist() == ["ok", "error", "ok"]
+
+
+def _double_mass(study) -> dict:
+    return {"double_mass_t": 2.0 * study.train.mass_t}
+
+
+def test_sensitivity_names_each_run_with_its_count(monkeypatch) -> None:
+    import essize.pipeline
+    from essize.config import load_study
+    from essize.sensitivity import sensitivity
+
+    def fake(study, solver="CLARABEL", verify=False, progress=None):
+        as_progress(progress).stage("sizing")
+        return {"regenerated_mwh_per_year": study.train.mass_t / 10.0}
+
+    monkeypatch.setattr(essize.pipeline, "key_results", fake)
+    rec = Recorder()
+    result = sensitivity(load_study("configs/paper-case.yaml"), {"train.mass_t": (200, 260)},
+                         progress=rec)
+    assert rec.stages == ["[1/3] base case: sizing", "[2/3] train.mass_t = 200: sizing",
+                          "[3/3] train.mass_t = 260: sizing"]
+    assert result.rows["regenerated_mwh_per_year_swing"].tolist() == [6.0]
