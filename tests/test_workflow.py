@@ -181,7 +181,8 @@ def test_sweep_cli_rows_errors_and_resume(study_file: Path, tmp_path: Path) -> N
 
     out = tmp_path / "sweep.csv"
     res = cli("sweep", study_file, "--set", "train.mass_t=180,-5,220", "--out", out, "--json")
-    assert res.exit_code == 0, res.output
+    assert res.exit_code == 1, res.output     # a variant failed: exit 1, every row written
+    assert "1 of 3 variants failed" in res.stderr
     rows = json.loads(res.stdout)["variants"]
     assert [r["status"] for r in rows] == ["ok", "error", "ok"]
     assert "train.mass_t" in rows[1]["error"]
@@ -190,7 +191,8 @@ def test_sweep_cli_rows_errors_and_resume(study_file: Path, tmp_path: Path) -> N
     assert len(first) == 3
     # again with one more value: the finished variants are not run again, their rows kept
     res = cli("sweep", study_file, "--set", "train.mass_t=180,-5,220,200", "--out", out)
-    assert res.exit_code == 0, res.output
+    assert res.exit_code == 1, res.output     # the -5 variant fails again
+    assert "1 of 4 variants failed" in res.stderr
     again = pd.read_csv(out)
     assert len(again) == 4
     pd.testing.assert_frame_equal(again.iloc[[0, 2]].reset_index(drop=True),
