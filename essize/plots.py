@@ -151,87 +151,870 @@ def plot_network(run, result, path: Path, scenario: str | None = None) -> None:
     plt.close(fig)
 
 
-def _save(fig, path: Path, dpi: int = 100) -> None:
-    """Write one figure and free it."""
-    fig.savefig(path, dpi=dpi)
+# --------------------------------------------------------------------------------------
+# The plots of an ``essize run`` report. Each is a ``*_figure`` function that returns the
+# matplotlib Figure (for notebooks and tests) and a ``plot_*`` function that writes it.
+# Every figure has a title, axis labels with units and a legend where it shows several
+# series; constrained layout keeps the labels inside, and PNGs are written with
+# bbox_inches="tight" as well. 11 in at 100 dpi: about 1100 px wide.
+
+DPI = 100
+WIDTH_IN = 11.0
+
+# EN 50163:2004 + A1:2007, Table 1 (DC systems): U_min2 (= U_min1 for DC), U_min1, U_n,
+# U_max1, U_max2 [V] per nominal voltage
+EN50163_DC_V = {600.0: (400.0, 400.0, 600.0, 720.0, 800.0),
+                750.0: (500.0, 500.0, 750.0, 900.0, 1000.0),
+                1500.0: (1000.0, 1000.0, 1500.0, 1800.0, 1950.0),
+                3000.0: (2000.0, 2000.0, 3000.0, 3600.0, 3900.0)}
+
+_UNITS = (("_mwh_per_year", "MWh/yr"), ("_eur_per_year", "EUR/yr"), ("_kwh_per_h", "kWh/h"),
+          ("_kwh_per_day", "kWh/day"), ("_kwh", "kWh"), ("_kw", "kW"), ("_eur", "EUR"),
+          ("_pct", "%"), ("_years", "yr"), ("_v", "V"), ("_s", "s"), ("_km", "km"))
+
+_SCENARIO_STYLES = ("-", "--", ":", "-.")
+
+
+def unit_label(key: str) -> str:
+    """A result key as an axis label, words then the unit in brackets
+    (``burnt_mwh_per_year`` -> ``burnt [MWh/yr]``; ``[-]`` for a key without a unit)."""
+    for suffix, unit in _UNITS:
+        if key.endswith(suffix):
+            return f"{key[:-len(suffix)].replace('_', ' ')} [{unit}]"
+    return f"{key.replace('_', ' ')} [-]"
+
+
+def save_figure(fig, path: Path, dpi: int = DPI) -> Path:
+    """Write a figure as PNG (whatever sticks out of the canvas included) and free it."""
+    fig.savefig(path, dpi=dpi, bbox_inches="tight", pad_inches=0.1)
     plt.close(fig)
+    return Path(path)
 
 
-def plot_site_surplus(wide: pd.DataFrame, path: Path) -> None:
-    """Bars of surplus per site (rows) and period (columns) [kWh/h]."""
-    fig, ax = plt.subplots(figsize=(11, 4.5), layout="constrained")
-    wide.plot.bar(ax=ax, width=0.85)
-    ax.set_ylabel("surplus [kWh/h]")
-    ax.set_title("Surplus regenerated power a receptive device would absorb, per site")
+_save = save_figure
+
+
+def _wrap(name: object, width: int = 14) -> str:
+    """A long name on several lines (site names under a crowded axis)."""
+    import textwrap
+
+    return "\n".join(textwrap.wrap(str(name), width)) or str(name)
+
+
+def _category_ticks(ax, labels: list[str]) -> None:
+    """Category labels on the x axis, slanted when they are many or long."""
+    import numpy as np
+
+    crowded = len(labels) > 6 or max((len(s) for s in labels), default=0) > 12
+    ax.set_xticks(np.arange(len(labels)), [_wrap(s, 18) for s in labels],
+                  rotation=30 if crowded else 0, ha="right" if crowded else "center")
+
+
+def _thousands(ax, axis: str = "y") -> None:
+    """Thousands separators on an axis (no exponent notation)."""
+    from matplotlib.ticker import FuncFormatter
+
+    fmt = FuncFormatter(lambda v, _pos: f"{v:,.0f}" if abs(v) >= 10 else f"{v:,.3g}")
+    (ax.yaxis if axis == "y" else ax.xaxis).set_major_formatter(fmt)
+
+
+def _study_name(result) -> str:
+    return result.study.name or "study"
+
+
+def _gradient_permille(seg) -> float:
+    import math
+
+    if seg.gradient_permille is not None:
+        return float(seg.gradient_permille)
+    return 1000.0 * math.tan(math.radians(seg.gradient_deg or 0.0))
+
+
+def _days_per_year(prof) -> float:
+    return float(prof.scenarios["days_per_year"].sum())
+
+
+def site_surplus_mwh_per_year(prof) -> pd.Series:
+    """Surplus a receptive device at each site would absorb over a year [MWh/yr]: per load
+    scenario and period its surplus per hour [kWh/h] x the period's hours [h/day] x the
+    scenario's days [d/yr], summed; indexed by site (the profiles' attribution sites)."""
+    summ = prof.summary()
+    per = prof.periods[["scenario", "period", "hours", "days_per_year"]].drop_duplicates(
+        ["scenario", "period"])
+    m = summ.merge(per, on=["scenario", "period"])
+    m["mwh"] = m["surplus_kwh_per_h"] * m["hours"] * m["days_per_year"] / 1e3
+    return m.groupby("site", sort=False)["mwh"].sum()
+
+
+def chosen_devices(result, alternative: str | None = None) -> pd.DataFrame:
+    """The devices of a sizing alternative (default the best): one row per site and device,
+    ``site``, ``km``, ``device`` ("ESS" or "inverter"), ``technology``, ``energy_kwh``,
+    ``power_kw``, ``inverter_kw`` and the controller thresholds of the plan
+    (``charge_above_v``, ``discharge_below_v``, ``inverter_on_v``) [V]. Sizes below
+    :data:`essize.sizing.ZERO_KWH` / :data:`~essize.sizing.ZERO_KW` (the program's numerical
+    noise) are no device. Empty without a sizing block or for an alternative that invests
+    in nothing."""
+    from essize.profiles import candidate_sites
+    from essize.sizing import ZERO_KW, ZERO_KWH, controller_thresholds
+
+    cols = ["site", "km", "device", "technology", "energy_kwh", "power_kw", "inverter_kw",
+            "charge_above_v", "discharge_below_v", "inverter_on_v"]
+    sz = result.sizing
+    if sz is None:
+        return pd.DataFrame(columns=cols)
+    alt = sz.alternatives[alternative or sz.best]
+    km = candidate_sites(result.study).set_index("site")["km"]
+    charge, discharge, on_v = alt.thresholds or controller_thresholds(result.study)
+    rows = []
+    for site, sol in alt.sites.items():
+        for tech, e, p in zip(sol.techs, sol.energy_kwh, sol.power_kw, strict=True):
+            if e >= ZERO_KWH or p >= ZERO_KW:
+                rows.append({"site": site, "km": float(km[site]), "device": "ESS",
+                             "technology": tech, "energy_kwh": float(e), "power_kw": float(p),
+                             "inverter_kw": 0.0, "charge_above_v": charge,
+                             "discharge_below_v": discharge, "inverter_on_v": float("nan")})
+        if sol.inverter_kw >= ZERO_KW:
+            rows.append({"site": site, "km": float(km[site]), "device": "inverter",
+                         "technology": "inverter", "energy_kwh": 0.0, "power_kw": 0.0,
+                         "inverter_kw": float(sol.inverter_kw),
+                         "charge_above_v": float("nan"), "discharge_below_v": float("nan"),
+                         "inverter_on_v": on_v})
+    return pd.DataFrame(rows, columns=cols)
+
+
+def device_text(row) -> str:
+    """One device in words with its size: ``ESS (li-ion) 120 kWh / 1,500 kW`` or
+    ``inverter 755 kW``."""
+    if row.device == "inverter":
+        return f"inverter {row.inverter_kw:,.0f} kW, on above {row.inverter_on_v:,.0f} V"
+    e = f"{row.energy_kwh:,.0f}" if row.energy_kwh >= 10 else f"{row.energy_kwh:.3g}"
+    return (f"ESS ({row.technology}) {e} kWh / {row.power_kw:,.0f} kW\n"
+            f"charges above {row.charge_above_v:,.0f} V, "
+            f"discharges below {row.discharge_below_v:,.0f} V")
+
+
+# -- 1. line diagram ---------------------------------------------------------------------
+
+def line_diagram_figure(result, alternative: str | None = None):
+    """The line along the chainage [km], three panels: stations (circles, names) and
+    substations (squares, name and rated DC power [kW]) with the devices of the chosen plan
+    (or of ``alternative``) annotated at their sites with their sizes; the surplus a device
+    at each candidate site would absorb [MWh/yr] (bars); the gradient [permille, up
+    direction, uphill positive]."""
+    line = result.study.line
+    x0, x1 = line.first_km, line.last_km
+    span = max(x1 - x0, 1e-6)
+    fig, (ax, ax_s, ax_g) = plt.subplots(
+        3, 1, figsize=(WIDTH_IN, 8.0), sharex=True, layout="constrained",
+        gridspec_kw={"height_ratios": [2.4, 1.3, 1.0]})
+    _draw_line(ax, result, alternative)
+    _draw_site_surplus(ax_s, result, span)
+    _draw_gradients(ax_g, line)
+    pad = 0.04 * span
+    ax_g.set_xlim(x0 - pad, x1 + pad)
+    return fig
+
+
+def _draw_line(ax, result, alternative: str | None) -> None:
+    """The track, stations above it, substations below, the plan's devices annotated."""
+    import numpy as np
+
+    study = result.study
+    line, supply = study.line, study.supply
+    x0, x1 = line.first_km, line.last_km
+    span = max(x1 - x0, 1e-6)
+    ax.plot([x0, x1], [0.0, 0.0], color="k", linewidth=2.5, solid_capstyle="butt")
+    kms = [s.km for s in line.stations]
+    gaps = np.diff(kms) / span if len(kms) > 1 else np.array([1.0])
+    tilt = 35 if (gaps.min() < 0.08 or max(len(s.name) for s in line.stations) > 14) else 0
+    for st in line.stations:
+        ax.plot(st.km, 0.0, "o", color="tab:blue", markersize=9, zorder=3,
+                markeredgecolor="k")
+        ax.annotate(st.name, (st.km, 0.0), xytext=(0, 9), textcoords="offset points",
+                    rotation=tilt, ha="left" if tilt else "center", va="bottom", fontsize=9)
+    outs = {}
+    for sc in study.scenario_list:
+        for name in sc.out_of_service:
+            outs.setdefault(name, []).append(sc.name)
+    subs = supply.substations if supply is not None else []
+    lines_below: dict[float, int] = {}
+    for sub in subs:
+        ax.plot([sub.km, sub.km], [0.0, -0.45], color="tab:red", linewidth=1.2)
+        ax.plot(sub.km, -0.45, "s", color="tab:red", markersize=10, markeredgecolor="k",
+                zorder=3)
+        rating = (f"\n{sub.rated_kw:,.0f} kW" if sub.rated_kw is not None
+                  else "\nrating not given")
+        inv = (f"\ninverter {sub.reversible.inverter_kw:,.0f} kW (given)"
+               if sub.reversible is not None else "")
+        out = (f"\nout of service in: {', '.join(outs[sub.name])}" if sub.name in outs
+               else "")
+        text = f"{sub.name}{rating}{inv}{out}"
+        lines_below[sub.km] = max(lines_below.get(sub.km, 0), text.count("\n") + 1)
+        ax.annotate(text, (sub.km, -0.45), xytext=(0, -9), textcoords="offset points",
+                    ha="center", va="top", fontsize=8, color="tab:red")
+    for ess in (supply.ess if supply is not None else []):
+        ax.annotate(f"ESS (given) {ess.energy_kwh:,.0f} kWh / {ess.power_kw:,.0f} kW",
+                    (_site_km(result, ess.site), 0.0), xytext=(0, 40),
+                    textcoords="offset points", ha="center", fontsize=8, color="grey",
+                    arrowprops={"arrowstyle": "-", "color": "grey"})
+    devices = chosen_devices(result, alternative)
+    plan = alternative or (result.sizing.best if result.sizing is not None else None)
+    ess_rows = devices[devices["device"] == "ESS"].sort_values("km")
+    for i, row in enumerate(ess_rows.itertuples()):
+        # above the station; neighbours alternate in height
+        ax.annotate(device_text(row), (row.km, 0.0), xytext=(0, 45 + 50 * (i % 2)),
+                    textcoords="offset points", ha="center", va="bottom", fontsize=8,
+                    bbox={"boxstyle": "round", "fc": "#fff4d6", "ec": "tab:orange"},
+                    arrowprops={"arrowstyle": "->", "color": "k", "shrinkB": 16})
+    for row in devices[devices["device"] == "inverter"].itertuples():
+        # under the substation's own label
+        ax.annotate(device_text(row), (row.km, -0.45),
+                    xytext=(0, -14 - 11 * lines_below.get(row.km, 1)),
+                    textcoords="offset points", ha="center", va="top", fontsize=8,
+                    bbox={"boxstyle": "round", "fc": "#e6f0ff", "ec": "tab:blue"})
+    has_inv = (devices["device"] == "inverter").any()
+    ax.set_ylim(-1.9 if has_inv else -1.25, 1.6 if len(ess_rows) else 1.0)
+    ax.set_yticks([])
+    ax.tick_params(axis="x", length=0)
+    for spine in ("left", "right", "top", "bottom"):
+        ax.spines[spine].set_visible(False)
+    if result.sizing is None:
+        what = "no sizing block: no devices sized"
+    elif devices.empty:
+        what = f"the chosen plan ({plan}) builds no device"
+    else:
+        what = f"devices of the {'chosen ' if alternative is None else ''}plan ({plan})"
+    ax.set_title(f"{_study_name(result)}: line diagram, {what}")
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], marker="o", color="tab:blue", linestyle="",
+                      markeredgecolor="k", label="station"),
+               Line2D([], [], marker="s", color="tab:red", linestyle="",
+                      markeredgecolor="k", label="substation (rated DC power)")]
+    ax.legend(handles=handles, loc="upper right", fontsize=8, framealpha=0.9)
+
+
+def _draw_site_surplus(ax_s, result, span: float) -> None:
+    """Bars of each attribution site's surplus per year [MWh/yr] at its chainage."""
+    surplus = site_surplus_mwh_per_year(result.profiles)
+    sites = result.profiles.sites.set_index("site")
+    width = 0.018 * span
+    seen: dict[float, int] = {}
+    for site, mwh in surplus.items():
+        km = float(sites.loc[site, "km"])
+        k = seen.get(km, 0)
+        seen[km] = k + 1
+        kind = sites.loc[site, "kind"]
+        x = km + (k - 0.5) * width if any(
+            abs(float(o) - km) < 1e-9 for o in sites["km"][sites.index != site]) else km
+        ax_s.bar(x, mwh, width, color="tab:blue" if kind == "station" else "tab:red",
+                 edgecolor="k", linewidth=0.5)
+        ax_s.annotate(f"{mwh:,.0f}" if mwh >= 10 else f"{mwh:.2g}", (x, mwh),
+                      xytext=(0, 2), textcoords="offset points", ha="center", fontsize=7)
+    from matplotlib.patches import Patch
+
+    ax_s.legend(handles=[Patch(color="tab:blue", label="at a station"),
+                         Patch(color="tab:red", label="at a substation")],
+                fontsize=8, loc="upper left")
+    ax_s.set_ylabel("surplus [MWh/yr]")
+    ax_s.set_title("Surplus a receptive device at each site would absorb (burnt energy "
+                   "attributed to the nearest site), per year", fontsize=9)
+    ax_s.set_ylim(0, max(float(surplus.max()) if len(surplus) else 0.0, 1e-3) * 1.25)
+    ax_s.grid(True, axis="y", alpha=0.3)
+    _thousands(ax_s)
+
+
+def _draw_gradients(ax_g, line) -> None:
+    """The gradient profile [permille] along the chainage."""
+    x0, x1 = line.first_km, line.last_km
+    if line.gradients:
+        xs, ys = [], []
+        for seg in line.gradients:
+            xs += [seg.from_km, seg.to_km]
+            ys += [_gradient_permille(seg)] * 2
+        ax_g.plot(xs, ys, color="tab:green")
+        ax_g.fill_between(xs, ys, 0.0, color="tab:green", alpha=0.2)
+    else:
+        ax_g.plot([x0, x1], [0.0, 0.0], color="tab:green")
+        ax_g.text(0.5, 0.6, "level track (no gradients given)", transform=ax_g.transAxes,
+                  ha="center", fontsize=8)
+    ax_g.axhline(0.0, color="k", linewidth=0.6)
+    ax_g.set_ylabel("gradient [permille]")
+    ax_g.set_title("Gradient in the up direction (uphill positive)", fontsize=9)
+    ax_g.set_xlabel("chainage [km]")
+    ax_g.grid(True, alpha=0.3)
+
+
+def _site_km(result, site: str) -> float:
+    from essize.profiles import candidate_sites
+
+    km = candidate_sites(result.study).set_index("site")["km"]
+    if site in km.index:
+        return float(km[site])
+    return float(km[f"{site} (substation)"])
+
+
+def plot_line_diagram(result, path: Path, alternative: str | None = None) -> Path:
+    """:func:`line_diagram_figure` as PNG."""
+    return save_figure(line_diagram_figure(result, alternative), path)
+
+
+# -- 2. voltage envelope -----------------------------------------------------------------
+
+def en50163_limits(nominal_v: float | None) -> dict[str, float]:
+    """EN 50163 Table 1 (DC) voltages for a nominal voltage [V]: ``u_min1_v``, ``u_n_v``,
+    ``u_max1_v``, ``u_max2_v`` (U_min2 = U_min1 for DC); empty for a nominal voltage the
+    table does not list."""
+    if nominal_v is None or float(nominal_v) not in EN50163_DC_V:
+        return {}
+    _, u_min1, u_n, u_max1, u_max2 = EN50163_DC_V[float(nominal_v)]
+    return {"u_min1_v": u_min1, "u_n_v": u_n, "u_max1_v": u_max1, "u_max2_v": u_max2}
+
+
+def voltage_envelope(run, edges_km) -> tuple:
+    """Lowest and highest train voltage [V] in each chainage bin (``edges_km`` [km]) over
+    every step of a network run; NaN where no train passed."""
+    import numpy as np
+
+    km, v = run.km, run.result.v_train_v
+    ok = np.isfinite(km) & np.isfinite(v)
+    idx = np.clip(np.searchsorted(edges_km, km[ok], side="right") - 1, 0, len(edges_km) - 2)
+    lo = np.full(len(edges_km) - 1, np.inf)
+    hi = np.full(len(edges_km) - 1, -np.inf)
+    np.minimum.at(lo, idx, v[ok])
+    np.maximum.at(hi, idx, v[ok])
+    lo[~np.isfinite(lo)] = np.nan
+    hi[~np.isfinite(hi)] = np.nan
+    return lo, hi
+
+
+def _run_keys(prof) -> list[tuple[str, str, str]]:
+    """(run key, scenario, period) of every network run of a profile result, in order."""
+    rows = prof.periods.drop_duplicates("run")
+    return [(str(r.run), str(r.scenario), str(r.period)) for r in rows.itertuples()]
+
+
+def voltage_envelope_figure(result, bin_m: float = 50.0):
+    """Lowest and highest train voltage along the line [V] per period (colour) and load
+    scenario (line style), without devices and, where the chosen plan invests, with it
+    (a second panel); EN 50163 limits for the nominal voltage (U_min1, U_max1, U_max2) and
+    the study's own limits drawn."""
+    import numpy as np
+
+    study = result.study
+    x0, x1 = study.line.first_km, study.line.last_km
+    n = int(np.clip(round((x1 - x0) * 1e3 / bin_m), 10, 400))
+    edges = np.linspace(x0, x1, n + 1)
+    mid = 0.5 * (edges[:-1] + edges[1:])
+    cases = [("no device", result.profiles)]
+    sz = result.sizing
+    if sz is not None and sz.verified is not None and not chosen_devices(result).empty:
+        cases.append((f"with the chosen plan ({sz.best})", sz.verified))
+    fig, axes = plt.subplots(len(cases), 1, figsize=(WIDTH_IN, 4.2 * len(cases)),
+                             sharex=True, sharey=True, layout="constrained", squeeze=False)
+    periods = list(dict.fromkeys(p.name for p in study.timetable.periods))
+    scenarios = list(dict.fromkeys(result.profiles.scenarios["scenario"]))
+    colours = {p: f"C{i % 10}" for i, p in enumerate(periods)}
+    styles = {s: _SCENARIO_STYLES[i % len(_SCENARIO_STYLES)] for i, s in enumerate(scenarios)}
+    limits = en50163_limits(study.supply.nominal_voltage_v)
+    for ax, (label, prof) in zip(axes[:, 0], cases, strict=True):
+        for key, scenario, period in _run_keys(prof):
+            lo, hi = voltage_envelope(prof.runs[key], edges)
+            name = f"{scenario}, {period}" if len(scenarios) > 1 else period
+            c, ls = colours.get(period, "k"), styles.get(scenario, "-")
+            ax.plot(mid, hi, color=c, linestyle=ls, linewidth=1.3, label=f"{name}: max, min")
+            ax.plot(mid, lo, color=c, linestyle=ls, linewidth=1.3)
+        for value, (names, ls, colour) in _voltage_levels(study, limits).items():
+            ax.axhline(value, color=colour, linestyle=ls, linewidth=0.9)
+            ax.annotate(f"{' = '.join(names)} {value:,.0f} V", (1.0, value),
+                        xycoords=("axes fraction", "data"), xytext=(4, 0),
+                        textcoords="offset points", va="center", fontsize=7, color=colour)
+        for sub in study.supply.substations:
+            ax.axvline(sub.km, color="tab:red", linewidth=0.6, alpha=0.5)
+        ax.set_ylabel("train voltage [V]")
+        ax.set_title(f"{label}", fontsize=9)
+        ax.grid(True, alpha=0.3)
+        _thousands(ax)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=7, ncol=min(4, max(1, len(labels))),
+               loc="outside lower center",
+               title="scenario, period: highest and lowest (colour: period, line style: "
+               "scenario)", title_fontsize=7)
+    top = axes[0, 0].secondary_xaxis("top")
+    top.set_xticks([s.km for s in study.line.stations],
+                   [s.name for s in study.line.stations], fontsize=7,
+                   rotation=30 if len(study.line.stations) > 8 else 0)
+    axes[-1, 0].set_xlabel("chainage [km] (red: substations)")
+    fig.suptitle(f"{_study_name(result)}: lowest and highest train voltage along the line, "
+                 f"in {bin_m:g} m bins")
+    return fig
+
+
+def _voltage_levels(study, limits: dict[str, float]) -> dict[float, tuple[list[str], str, str]]:
+    """The horizontal lines of the voltage plot: value [V] -> (names, line style, colour);
+    a study limit equal to an EN 50163 one shares its line."""
+    levels: dict[float, tuple[list[str], str, str]] = {}
+    for name, value, ls, colour in (
+            ("EN 50163 U_max2", limits.get("u_max2_v"), "-", "k"),
+            ("EN 50163 U_max1", limits.get("u_max1_v"), "--", "k"),
+            ("U_n", limits.get("u_n_v"), ":", "k"),
+            ("EN 50163 U_min1", limits.get("u_min1_v"), "--", "k"),
+            ("trains regenerate up to", study.supply.regen_max_voltage_v, "-.", "grey"),
+            ("full traction down to", study.supply.full_power_min_voltage_v, "-.", "grey")):
+        if value is None:
+            continue
+        value = float(value)
+        if value in levels:
+            levels[value][0].append(name)
+        else:
+            levels[value] = ([name], ls, colour)
+    return levels
+
+
+def plot_voltage_envelope(result, path: Path) -> Path:
+    """:func:`voltage_envelope_figure` as PNG."""
+    return save_figure(voltage_envelope_figure(result), path)
+
+
+# -- 3. substation load ------------------------------------------------------------------
+
+def _rolling_peak_w(p, n: int, periodic: bool):
+    """Highest mean over ``n`` consecutive steps, per column (wrapping a periodic
+    window)."""
+    import numpy as np
+
+    if n <= 1 or len(p) < 2:
+        return p.max(axis=0)
+    x = np.concatenate([p, p[: n - 1]]) if periodic else p
+    if len(x) < n:
+        return x.mean(axis=0)
+    c = np.cumsum(np.vstack([np.zeros((1, p.shape[1])), x]), axis=0)
+    return ((c[n:] - c[:-n]) / n).max(axis=0)
+
+
+def substation_loads(prof) -> pd.DataFrame:
+    """Per load scenario and substation: the highest DC output over one step
+    (``peak_kw``) and over one minute (``peak_1min_kw``), the mean over the service day
+    (``mean_kw``, the periods weighted by their hours) and the rating (``rating_kw``, NaN
+    where not given) [kW]; ``in_service``."""
+    import numpy as np
+
+    rows = []
+    for scenario in prof.scenarios["scenario"]:
+        periods = prof.periods[prof.periods["scenario"] == scenario]
+        peak = peak1 = energy = hours = None
+        model = None
+        for r in periods.itertuples():
+            run = prof.runs[r.run]
+            model = run.model
+            sel = (np.ones(len(run.t_s), dtype=bool) if run.periodic
+                   else (run.t_s >= r.start_s) & (run.t_s < r.end_s))
+            p = run.result.p_sub_w[sel]
+            if len(p) == 0:
+                continue
+            n = max(1, round(60.0 / run.dt_s))
+            pk, pk1 = p.max(axis=0), _rolling_peak_w(p, n, run.periodic)
+            peak = pk if peak is None else np.maximum(peak, pk)
+            peak1 = pk1 if peak1 is None else np.maximum(peak1, pk1)
+            energy = (0.0 if energy is None else energy) + p.mean(axis=0) * r.hours
+            hours = (0.0 if hours is None else hours) + r.hours
+        if model is None or peak is None:
+            continue
+        for k, name in enumerate(model.names):
+            rows.append({"scenario": str(scenario), "substation": name,
+                         "peak_kw": float(peak[k]) / 1e3, "peak_1min_kw": float(peak1[k]) / 1e3,
+                         "mean_kw": float(energy[k] / hours) / 1e3,
+                         "rating_kw": float(model.rating_w[k]) / 1e3,
+                         "in_service": bool(model.in_service[k])})
+    return pd.DataFrame(rows)
+
+
+def substation_load_figure(result):
+    """Per substation (groups) and load scenario (bars): the highest DC output over one
+    step and over one minute and the mean over the service day [kW], against the
+    substation's rated DC power (a black line over its group)."""
+    import numpy as np
+
+    loads = substation_loads(result.profiles)
+    subs = list(dict.fromkeys(loads["substation"]))
+    scenarios = list(dict.fromkeys(loads["scenario"]))
+    fig, ax = plt.subplots(figsize=(WIDTH_IN, 4.8), layout="constrained")
+    n = len(scenarios)
+    w = 0.8 / n
+    for j, sc in enumerate(scenarios):
+        block = loads[loads["scenario"] == sc].set_index("substation").reindex(subs)
+        x = np.arange(len(subs)) - 0.4 + (j + 0.5) * w
+        colour = f"C{j % 10}"
+        tag = f" ({sc})" if n > 1 else ""
+        ax.bar(x, block["peak_kw"], w * 0.9, color=colour, alpha=0.35,
+               label=f"peak over 1 s{tag}")
+        ax.bar(x, block["peak_1min_kw"], w * 0.6, color=colour, alpha=0.75,
+               label=f"peak over 1 min{tag}")
+        ax.bar(x, block["mean_kw"], w * 0.3, color="k", alpha=0.8,
+               label="mean over the service day" if j == 0 else None)
+        for xi, on in zip(x, block["in_service"], strict=True):
+            if not on:
+                ax.annotate("out of\nservice", (xi, 0), xytext=(0, 3),
+                            textcoords="offset points", ha="center", fontsize=7)
+    ratings = loads.drop_duplicates("substation").set_index("substation")["rating_kw"]
+    for i, s in enumerate(subs):
+        r = float(ratings[s])
+        if np.isfinite(r):
+            ax.hlines(r, i - 0.45, i + 0.45, color="k", linewidth=2.0,
+                      label="rated DC power" if i == 0 else None)
+            ax.annotate(f"rating {r:,.0f} kW", (i, r), xytext=(0, 3),
+                        textcoords="offset points", ha="center", fontsize=8)
+    _category_ticks(ax, subs)
+    ax.set_xlabel("substation")
+    ax.set_ylabel("DC output power [kW]")
+    _thousands(ax)
     ax.grid(True, axis="y", alpha=0.3)
-    _save(fig, path)
+    ax.legend(fontsize=7, ncol=min(4, 2 * n + 1), loc="upper center",
+              bbox_to_anchor=(0.5, -0.18 if len(subs) <= 6 else -0.3))
+    note = "" if np.isfinite(ratings.to_numpy(dtype=float)).any() else " (no ratings given)"
+    ax.set_title(f"{_study_name(result)}: substation load against rating, no device{note}")
+    top = float(np.nanmax([loads["peak_kw"].max(), np.nanmax(ratings.to_numpy(dtype=float))
+                           if np.isfinite(ratings.to_numpy(dtype=float)).any() else 0.0]))
+    ax.set_ylim(0, max(top, 1.0) * 1.15)
+    return fig
 
 
-def plot_surplus_profiles(window: pd.DataFrame, sites, path: Path) -> None:
-    """Surplus over time of some sites in one window (tidy rows of the profiles)."""
-    fig, ax = plt.subplots(figsize=(11, 4), layout="constrained")
+def plot_substation_load(result, path: Path) -> Path:
+    """:func:`substation_load_figure` as PNG."""
+    return save_figure(substation_load_figure(result), path)
+
+
+# -- 4. per-site surplus by period -------------------------------------------------------
+
+def site_surplus_figure(wide: pd.DataFrame, kind: dict[str, str] | None = None,
+                        km: dict[str, float] | None = None):
+    """Bars of the surplus per site (groups, in the given order) and period (bars) per
+    hour of service [kWh/h]: what a receptive device there would absorb."""
+    fig, ax = plt.subplots(figsize=(WIDTH_IN, 4.8), layout="constrained")
+    wide.plot.bar(ax=ax, width=0.85, edgecolor="k", linewidth=0.3)
+    labels = [f"{s} ({km[s]:g} km)" if km and s in km else str(s) for s in wide.index]
+    _category_ticks(ax, labels)
+    ax.set_xlabel("candidate site (chainage)")
+    ax.set_ylabel("surplus [kWh/h]")
+    ax.set_title("Surplus regenerated energy a receptive device would absorb, per site and "
+                 "period (per hour of service)")
+    ax.legend(title="period", fontsize=8, title_fontsize=8)
+    ax.grid(True, axis="y", alpha=0.3)
+    _thousands(ax)
+    return fig
+
+
+def plot_site_surplus(wide: pd.DataFrame, path: Path, km: dict[str, float] | None = None
+                      ) -> Path:
+    """Bars of surplus per site (rows) and period (columns) [kWh/h]."""
+    return save_figure(site_surplus_figure(wide, km=km), path)
+
+
+def surplus_profiles_figure(window: pd.DataFrame, sites):
+    """Surplus over time of some sites in one window [kW] (tidy rows of the profiles)."""
+    fig, ax = plt.subplots(figsize=(WIDTH_IN, 4), layout="constrained")
     for s in sites:
         block = window[window["site"] == s]
         ax.step(block["t_s"], block["surplus_kw"], where="post", label=s, linewidth=0.8)
-    ax.set_xlabel("t [s]")
+    ax.set_xlabel("time in the window [s]")
     ax.set_ylabel("surplus [kW]")
-    ax.set_title(f"Surplus profiles, {window['period'].iloc[0]} window (top sites)")
-    ax.legend(fontsize=8)
+    sc = window["scenario"].iloc[0] if "scenario" in window else ""
+    ax.set_title(f"Surplus over time at the top sites, {window['period'].iloc[0]} window"
+                 + (f" ({sc})" if sc else ""))
+    ax.legend(fontsize=8, title="site", title_fontsize=8)
     ax.grid(True, alpha=0.3)
-    _save(fig, path)
+    _thousands(ax)
+    return fig
 
 
-def plot_alternatives(sizing, path: Path) -> None:
-    """Capital, annual saving and net benefit of each sizing alternative [kEUR]."""
+def plot_surplus_profiles(window: pd.DataFrame, sites, path: Path) -> Path:
+    """:func:`surplus_profiles_figure` as PNG."""
+    return save_figure(surplus_profiles_figure(window, sites), path)
+
+
+# -- 5. state of charge ------------------------------------------------------------------
+
+def soc_figure(run, key: str, capacity_kwh=None, max_window_s: float = 3600.0):
+    """State of charge of every ESS of a network run over its window (a day-mode run: the
+    first ``max_window_s`` [s] from the first step any ESS charges or discharges): in %
+    of ``capacity_kwh`` (each ESS's rated energy, in the order of ``run.model.ess``), else
+    the stored energy [kWh]; its SoC window dashed. Below: the ESS power [kW] (charging
+    positive) and the voltage at its node [V] with its controller's thresholds."""
+    import numpy as np
+
+    ess = run.model.ess
+    res = run.result
+    t = run.t_s
+    sel = np.ones(len(t), dtype=bool)
+    if t[-1] - t[0] > max_window_s:
+        active = np.flatnonzero(np.abs(res.p_ess_w).max(axis=1) > 1.0)
+        t0 = t[active[0]] if len(active) else t[0]
+        sel = (t >= t0) & (t < t0 + max_window_s)
+    tt = t[sel]
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(WIDTH_IN, 6.4), sharex=True,
+                                   layout="constrained")
+    ax3 = ax2.twinx()
+    for k, name in enumerate(ess.names):
+        c = f"C{k % 10}"
+        scale = (100.0 / (float(capacity_kwh[k]) * 3.6e6) if capacity_kwh is not None
+                 else 1.0 / 3.6e6)
+        ax1.plot(tt, res.e_ess_j[sel, k] * scale, color=c, label=name)
+        for bound in (ess.e_min_j[k], ess.e_max_j[k]):
+            ax1.axhline(float(bound) * scale, color=c, linestyle="--", linewidth=0.8)
+        ax2.plot(tt, res.p_ess_w[sel, k] / 1e3, color=c, label=f"{name}: power")
+        ax3.plot(tt, res.v_ess_v[sel, k], color=c, linestyle=":", linewidth=0.9,
+                 label=f"{name}: voltage")
+        for v, what in ((ess.v_ch[k], "charges above"), (ess.v_dis[k], "discharges below")):
+            ax3.axhline(float(v), color="grey", linestyle="-.", linewidth=0.7)
+            ax3.annotate(f"{what} {float(v):,.0f} V", (0.0, float(v)),
+                         xycoords=("axes fraction", "data"), xytext=(3, 2),
+                         textcoords="offset points", fontsize=7, color="grey")
+    if capacity_kwh is not None:
+        ax1.set_ylabel("state of charge [%]")
+        ax1.set_ylim(-5, 105)
+    else:
+        ax1.set_ylabel("stored energy [kWh]")
+    ax1.legend(fontsize=8, title="ESS (dashed: its SoC window)", title_fontsize=8,
+               loc="upper right")
+    ax1.grid(True, alpha=0.3)
+    ax2.axhline(0.0, color="k", linewidth=0.6)
+    ax2.set_ylabel("ESS power, charging > 0 [kW]")
+    ax3.set_ylabel("voltage at the ESS [V]")
+    _thousands(ax2)
+    lines, names = ax2.get_legend_handles_labels()
+    more, more_names = ax3.get_legend_handles_labels()
+    ax2.legend(lines + more, names + more_names, fontsize=7, loc="lower right", ncol=2)
+    ax2.grid(True, alpha=0.3)
+    ax2.set_xlabel("time in the window [s]" if run.periodic else "time of day [s]")
+    fig.suptitle(f"State of charge of the chosen ESS in the network ({key} window)")
+    return fig
+
+
+def plot_soc(run, key: str, path: Path, capacity_kwh=None) -> Path:
+    """:func:`soc_figure` as PNG."""
+    return save_figure(soc_figure(run, key, capacity_kwh), path)
+
+
+# -- 6. alternatives ---------------------------------------------------------------------
+
+def alternatives_figure(sizing):
+    """Per sizing alternative: capital [EUR] (left); annualised cost, annual saving and net
+    benefit [EUR/yr] (right), the best marked; the net benefit the verification measured
+    in the network, where there is one."""
     import numpy as np
 
     names = list(sizing.alternatives)
     alts = [sizing.alternatives[n] for n in names]
     x = np.arange(len(names))
-    fig, ax = plt.subplots(figsize=(9, 4), layout="constrained")
-    ax.bar(x - 0.27, [a.capital_eur / 1e3 for a in alts], 0.27, label="capital [kEUR]")
-    ax.bar(x, [a.annual_saving_eur / 1e3 for a in alts], 0.27,
-           label="annual saving [kEUR/yr]")
-    ax.bar(x + 0.27, [a.net_benefit_eur / 1e3 for a in alts], 0.27,
-           label="net benefit [kEUR/yr]")
-    ax.set_xticks(x, [n + (" (best)" if n == sizing.best else "") for n in names])
-    ax.axhline(0.0, color="k", linewidth=0.6)
-    ax.legend(fontsize=8)
-    ax.set_title("Alternatives: cost and saving")
-    _save(fig, path)
+    labels = [n + (" (best)" if n == sizing.best else "") for n in names]
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(WIDTH_IN, 4.6), layout="constrained",
+                                   gridspec_kw={"width_ratios": [1, 2]})
+    cap = [a.capital_eur for a in alts]
+    ax1.bar(x, cap, 0.6, color="tab:grey", label="capital")
+    for xi, v in zip(x, cap, strict=True):
+        ax1.annotate(f"{v:,.0f}", (xi, v), xytext=(0, 2), textcoords="offset points",
+                     ha="center", fontsize=7)
+    _category_ticks(ax1, labels)
+    ax1.set_xlabel("alternative")
+    ax1.set_ylabel("capital [EUR]")
+    ax1.set_title("Capital", fontsize=10)
+    _thousands(ax1)
+    ax1.grid(True, axis="y", alpha=0.3)
+    series = (("annualised cost", [a.annualised_cost_eur for a in alts], "tab:red"),
+              ("annual saving", [a.annual_saving_eur for a in alts], "tab:green"),
+              ("net benefit", [a.net_benefit_eur for a in alts], "tab:blue"))
+    for j, (label, values, colour) in enumerate(series):
+        xs = x + (j - 1) * 0.27
+        ax2.bar(xs, values, 0.27, color=colour, label=label)
+        for xi, v in zip(xs, values, strict=True):
+            ax2.annotate(f"{v:,.0f}", (xi, v), xytext=(0, 2 if v >= 0 else -9),
+                         textcoords="offset points", ha="center", fontsize=6)
+    v = sizing.verification or {}
+    sim = v.get("simulated_net_benefit_eur_per_year")
+    if sim is not None and v.get("alternative") in names:
+        i = names.index(v["alternative"])
+        ax2.plot(x[i] + 0.27, float(sim), "D", color="k", markersize=7,
+                 label="net benefit in the network (verification)")
+    ax2.axhline(0.0, color="k", linewidth=0.6)
+    _category_ticks(ax2, labels)
+    ax2.set_xlabel("alternative")
+    ax2.set_ylabel("cost, saving, benefit [EUR/yr]")
+    ax2.set_title("Per year: net benefit = annual saving - annualised cost", fontsize=10)
+    _thousands(ax2)
+    ax2.grid(True, axis="y", alpha=0.3)
+    ax2.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    values = [cap, *(v for _, v, _ in series)]
+    for ax, vals in ((ax1, values[:1]), (ax2, values[1:])):
+        flat = [float(x) for v in vals for x in v] + ([float(sim)] if sim is not None else [])
+        lo, hi = min(0.0, *flat), max(0.0, *flat)
+        span = hi - lo
+        if span < 1.0:                    # nothing invested: all zero
+            ax.set_ylim(0.0, 1.0)
+            ax.set_yticks([0.0])
+            ax.text(0.5, 0.5, "no alternative invests: 0 EUR", transform=ax.transAxes,
+                    ha="center", fontsize=9)
+        else:
+            ax.set_ylim(lo - 0.08 * span if lo < 0 else 0.0, hi + 0.1 * span)
+    fig.suptitle(f"{sizing.study.name or 'study'}: costs and benefits per alternative "
+                 f"(best: {sizing.best})")
+    return fig
 
 
-def plot_soc(run, key: str, path: Path) -> None:
-    """Stored energy of every ESS of a network run [kWh]."""
-    fig, ax = plt.subplots(figsize=(11, 4), layout="constrained")
-    for k, name in enumerate(run.model.ess.names):
-        ax.plot(run.t_s, run.result.e_ess_j[:, k] / 3.6e6, label=name)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("stored energy [kWh]")
-    ax.set_title(f"State of charge of the chosen ESS in the network ({key})")
-    ax.legend(fontsize=8)
-    ax.grid(True, alpha=0.3)
-    _save(fig, path)
+def plot_alternatives(sizing, path: Path) -> Path:
+    """:func:`alternatives_figure` as PNG."""
+    return save_figure(alternatives_figure(sizing), path)
 
 
-def plot_compare(frame: pd.DataFrame, columns: list[str], path: Path) -> None:
-    """One panel per result, one bar per study."""
-    fig, axes = plt.subplots(1, len(columns), figsize=(2.2 * len(columns) + 1, 3.6),
+# -- 7. energy balance -------------------------------------------------------------------
+
+# (key, label, colour) of the terms: where the energy comes from, where it goes
+BALANCE_SOURCES = (("grid_ac_mwh_per_year", "drawn from the grid (substations, AC side)",
+                    "tab:grey"),
+                   ("regenerated_mwh_per_year", "regenerated by braking trains",
+                    "tab:green"),
+                   ("ess_net_discharge_mwh_per_year", "ESS net discharge", "tab:olive"))
+BALANCE_USES = (("traction_mwh_per_year", "traction delivered to the trains", "tab:blue"),
+                ("conductor_losses_mwh_per_year", "conductor losses", "tab:orange"),
+                ("substation_losses_mwh_per_year", "substation (and inverter) losses",
+                 "tab:brown"),
+                ("burnt_mwh_per_year", "burnt in braking resistors", "tab:red"),
+                ("ess_losses_mwh_per_year", "ESS losses (charge - discharge)", "tab:pink"),
+                ("returned_ac_mwh_per_year", "returned to the grid (inverters)",
+                 "tab:purple"))
+
+
+def annual_energy_balance(prof) -> dict[str, float]:
+    """A profile result's energy balance over a year [MWh/yr] (its average service day
+    x the scenarios' days, :meth:`essize.profiles.ProfileResult.energy_balance`), as where
+    the energy comes from (the grid at the substations' AC side, braking trains, an ESS's
+    net discharge) and where it goes (traction delivered, conductor losses, substation and
+    inverter losses, braking resistors, an ESS's net losses, inverters' export); the two
+    sums agree to the balance's residual. ``recovered_mwh_per_year``: regenerated energy
+    not burnt (taken by other trains, ESS or inverters)."""
+    eb = prof.energy_balance()
+    days = _days_per_year(prof)
+    w = prof.weights
+    rows = prof.periods
+    regen_day = sum(float(w[sc]) * float((b["regenerated_kwh_per_h"] * b["hours"]).sum())
+                    for sc, b in rows.groupby("scenario", sort=False))
+    k = days / 1e3
+    ess_net = eb["ess_charge_kwh"] - eb["ess_discharge_kwh"]
+    regen = regen_day * k
+    return {"grid_ac_mwh_per_year": eb["substations_ac_kwh"] * k,
+            "regenerated_mwh_per_year": regen,
+            "ess_net_discharge_mwh_per_year": max(-ess_net, 0.0) * k,
+            "traction_mwh_per_year": (eb["trains_net_kwh"] + regen_day) * k,
+            "conductor_losses_mwh_per_year": eb["losses_kwh"] * k,
+            "substation_losses_mwh_per_year": eb["substation_losses_kwh"] * k,
+            "burnt_mwh_per_year": eb["resistor_kwh"] * k,
+            "ess_losses_mwh_per_year": max(ess_net, 0.0) * k,
+            "returned_ac_mwh_per_year": eb["returned_ac_kwh"] * k,
+            "recovered_mwh_per_year": regen - eb["resistor_kwh"] * k}
+
+
+def energy_balance_figure(result):
+    """Stacked horizontal bars of the energy balance over a year [MWh/yr]: for the network
+    without devices and, where the chosen plan invests, with it (the verification's
+    network run), where the energy comes from and where it goes
+    (:func:`annual_energy_balance`)."""
+    cases = [("no device", annual_energy_balance(result.profiles))]
+    sz = result.sizing
+    if sz is not None and sz.verified is not None and not chosen_devices(result).empty:
+        cases.append((f"chosen plan ({sz.best})", annual_energy_balance(sz.verified)))
+    fig, ax = plt.subplots(figsize=(WIDTH_IN, 1.6 + 1.5 * len(cases)), layout="constrained")
+    y, labels = 0.0, []
+    top = max(sum(b[key] for key, _, _ in BALANCE_SOURCES) for _, b in cases)
+    shown: set[str] = set()
+    for name, bal in cases:
+        for side, terms in (("sources", BALANCE_SOURCES), ("uses", BALANCE_USES)):
+            left = 0.0
+            for key, label, colour in terms:
+                v = bal[key]
+                if v <= 0:
+                    continue
+                ax.barh(y, v, 0.7, left=left, color=colour, edgecolor="white",
+                        label=label if label not in shown else None)
+                shown.add(label)
+                if v > 0.06 * top:
+                    ax.text(left + v / 2, y, f"{v:,.0f}", ha="center", va="center",
+                            fontsize=7, color="white")
+                left += v
+            labels.append(f"{name}:\n{'comes from' if side == 'sources' else 'goes to'}")
+            y += 1.0
+        regen = bal["regenerated_mwh_per_year"]
+        share = 100 * bal["recovered_mwh_per_year"] / regen if regen > 0 else 0.0
+        ax.annotate(f"braking energy reused: {bal['recovered_mwh_per_year']:,.0f} MWh/yr "
+                    f"({share:.0f} % of regenerated); burnt "
+                    f"{bal['burnt_mwh_per_year']:,.0f} MWh/yr",
+                    (0.0, y - 0.28), xytext=(2, 0), textcoords="offset points", fontsize=8,
+                    va="center")
+        y += 0.8
+    ticks = [i + (i // 2) * 0.8 for i in range(len(labels))]
+    ax.set_yticks(ticks, labels, fontsize=8)
+    ax.set_ylim(y - 0.3, -0.6)            # top down, the last note inside
+    ax.set_xlabel("energy per year [MWh/yr]")
+    ax.set_ylabel("case")
+    ax.set_xlim(0, top * 1.05)
+    _thousands(ax, "x")
+    ax.grid(True, axis="x", alpha=0.3)
+    fig.legend(fontsize=7, ncol=3, loc="outside lower center")
+    days = _days_per_year(result.profiles)
+    ax.set_title(f"{_study_name(result)}: energy balance of the network over a year "
+                 f"({days:g} service days)")
+    return fig
+
+
+def plot_energy_balance(result, path: Path) -> Path:
+    """:func:`energy_balance_figure` as PNG."""
+    return save_figure(energy_balance_figure(result), path)
+
+
+# -- comparisons and sensitivity ---------------------------------------------------------
+
+def compare_figure(frame: pd.DataFrame, columns: list[str]):
+    """One panel per result (a grid of at most four columns, no empty panels), one bar per
+    study."""
+    import math
+
+    n = len(columns)
+    ncols = min(4, max(n, 1))
+    nrows = max(1, math.ceil(n / ncols))
+    fig, axes = plt.subplots(nrows, ncols, figsize=(WIDTH_IN, 2.9 * nrows + 0.6),
                              layout="constrained", squeeze=False)
-    for ax, c in zip(axes[0], columns, strict=True):
-        ax.bar(range(len(frame)), frame[c].astype(float))
-        ax.set_xticks(range(len(frame)), [str(i) for i in frame.index], rotation=45,
+    flat = list(axes.flat)
+    labels = [str(i) for i in frame.index]
+    for ax, c in zip(flat, columns, strict=False):
+        ax.bar(range(len(frame)), frame[c].astype(float), color="tab:blue")
+        ax.set_xticks(range(len(frame)), [_wrap(s, 16) for s in labels], rotation=30,
                       ha="right", fontsize=7)
-        ax.set_title(c.replace("_", " "), fontsize=7)
-    _save(fig, path)
+        title = unit_label(c)
+        ax.set_title(title.split(" [")[0], fontsize=8)
+        ax.set_ylabel(f"[{title.split(' [')[1]}" if " [" in title else title, fontsize=8)
+        ax.axhline(0.0, color="k", linewidth=0.5)
+        ax.tick_params(axis="y", labelsize=7)
+        _thousands(ax)
+        ax.grid(True, axis="y", alpha=0.3)
+    for ax in flat[n:]:
+        fig.delaxes(ax)
+    fig.supxlabel("study", fontsize=9)
+    fig.suptitle("Headline results per study")
+    return fig
 
 
-def plot_tornado(result, outputs, path: Path) -> None:
-    """Tornado of a one-at-a-time sensitivity: per output, bars from the low and the high
-    value's result to the base."""
-    fig, axes = plt.subplots(1, len(outputs), figsize=(13, 1.2 + 0.45 * len(result.rows)),
+def plot_compare(frame: pd.DataFrame, columns: list[str], path: Path) -> Path:
+    """:func:`compare_figure` as PNG."""
+    return save_figure(compare_figure(frame, columns), path)
+
+
+def tornado_figure(result, outputs):
+    """Tornado of a one-at-a-time sensitivity: per output (a panel; x = the output with
+    its unit), per varied input (y, with its low:high values) bars from the base to the
+    result at the low and the high value."""
+    from matplotlib.patches import Patch
+
+    fig, axes = plt.subplots(1, len(outputs), figsize=(13, 1.6 + 0.45 * len(result.rows)),
                              layout="constrained", squeeze=False)
-    for ax, out in zip(axes[0], outputs, strict=True):
+    for j, (ax, out) in enumerate(zip(axes[0], outputs, strict=True)):
         ranked = result.ranked(out).iloc[::-1]
         base = float(result.base[out] or 0.0)
         rows = ranked.to_dict(orient="records")
@@ -239,40 +1022,134 @@ def plot_tornado(result, outputs, path: Path) -> None:
             lo, hi = float(row[f"{out}_low"] or 0.0), float(row[f"{out}_high"] or 0.0)
             ax.barh(i, lo - base, left=base, color="tab:blue")
             ax.barh(i, hi - base, left=base, color="tab:orange")
-        ax.set_yticks(range(len(rows)), [f"{r['key']} ({r['low']}:{r['high']})" for r in rows],
-                      fontsize=7)
+        ax.set_yticks(range(len(rows)),
+                      [f"{r['key']} ({r['low']}:{r['high']})" for r in rows] if j == 0
+                      else [""] * len(rows), fontsize=7)
         ax.axvline(base, color="k", linewidth=0.8)
-        ax.set_title(out.replace("_", " "), fontsize=8)
-    fig.suptitle("Tornado: blue = low value, orange = high value")
-    _save(fig, path)
+        ax.set_xlabel(unit_label(out), fontsize=8)
+        ax.set_title(f"{unit_label(out).split(' [')[0]} (base {base:,.4g})", fontsize=8)
+        ax.tick_params(axis="x", labelsize=7)
+        _thousands(ax, "x")
+        ax.grid(True, axis="x", alpha=0.3)
+    axes[0, 0].set_ylabel("varied input (low:high)", fontsize=8)
+    fig.legend(handles=[Patch(color="tab:blue", label="at the low value"),
+                        Patch(color="tab:orange", label="at the high value")],
+               loc="outside lower center", ncol=2, fontsize=8)
+    fig.suptitle("One-at-a-time sensitivity: each result at the low and the high value of "
+                 "each input (black: base case)")
+    return fig
 
 
-def report_plots(result, folder: Path) -> list[tuple[str, str]]:
-    """Write the PNGs of an ``essize run`` report (a :class:`essize.pipeline.RunResult`)
-    into ``folder``: (file name, caption) each, in the order the report shows them."""
-    made = []
+def plot_tornado(result, outputs, path: Path) -> Path:
+    """:func:`tornado_figure` as PNG."""
+    return save_figure(tornado_figure(result, outputs), path)
+
+
+# -- the report's plots ------------------------------------------------------------------
+
+def report_figures(result) -> list[tuple[str, str, object]]:
+    """The figures of an ``essize run`` report (a :class:`essize.pipeline.RunResult`):
+    (file name, caption, make) each, ``make()`` drawing the matplotlib Figure, in the order
+    the report shows them, the key plots first (line diagram, energy balance, costs and
+    benefits per alternative)."""
+    return list(_report_figures(result))
+
+
+def _report_figures(result):
     study, tt = result.study, result.timetable
-    period = study.timetable.periods[0].name
-    if (period, "up") in tt.trips:
-        plot_trip(tt.trips[(period, "up")], study, folder / "trip.png",
-                  f"{period}, up direction")
-        made.append(("trip.png", f"Speed and pantograph power of a trip ({period}, up)"))
+    sz = result.sizing
+    invests = sz is not None and not chosen_devices(result).empty
+    plan = f" ({sz.best})" if sz is not None else ""
+    yield ("line_diagram.png",
+           f"Line diagram along the chainage: stations, substations with their rated DC "
+           f"power, the devices of the chosen plan{plan} with their sizes at their sites, "
+           f"the surplus each candidate site would absorb per year [MWh/yr] and the "
+           f"gradient [permille]", lambda: line_diagram_figure(result))
+    yield ("energy_balance.png",
+           "Energy balance of the network over a year [MWh/yr]: where the energy comes "
+           "from (grid, braking trains) and where it goes (traction, losses, resistors, "
+           "export)" + (", without devices and with the chosen plan" if invests
+                        else ", without devices"), lambda: energy_balance_figure(result))
+    if sz is not None:
+        yield ("alternatives.png",
+               "Costs and benefits per alternative: capital [EUR]; annualised cost, annual "
+               "saving and net benefit [EUR/yr]", lambda: alternatives_figure(sz))
+    yield ("voltage_envelope.png",
+           "Lowest and highest train voltage along the line per period and load scenario "
+           "[V], with the EN 50163 limits" + (", without devices and with the chosen plan"
+                                              if invests else ""),
+           lambda: voltage_envelope_figure(result))
+    yield ("substation_load.png",
+           "Substation load against rating: peak over 1 s and 1 min and the mean over the "
+           "service day [kW] per load scenario", lambda: substation_load_figure(result))
     wide = result.profiles.site_summary().pivot_table(
         index="site", columns="period", values="surplus_kwh_per_h", sort=False)
-    plot_site_surplus(wide, folder / "surplus_per_site.png")
-    made.append(("surplus_per_site.png", "Per-site surplus by service period"))
+    km = result.profiles.sites.set_index("site")["km"].to_dict()
+    yield ("surplus_per_site.png",
+           "Surplus per site and service period per hour of service [kWh/h] (scenarios "
+           "weighted by their days)", lambda: site_surplus_figure(wide, km=km))
+    if sz is not None and sz.verified is not None and sz.verified.study.supply.ess:
+        key = _busiest_ess_run(sz.verified)
+        yield ("soc.png",
+               f"State of charge of the chosen ESS [%] and its power [kW] over the {key} "
+               f"window (verification run in the network)",
+               lambda: soc_figure(sz.verified.runs[key], key,
+                                  [e.energy_kwh for e in sz.verified.study.supply.ess]))
     prof = result.profiles.profiles
     top = prof.groupby("site")["surplus_kw"].sum().nlargest(4).index
     first = prof[(prof["scenario"] == prof["scenario"].iloc[0])
                  & (prof["period"] == prof["period"].iloc[0])]
-    plot_surplus_profiles(first, top, folder / "surplus_profiles.png")
-    made.append(("surplus_profiles.png", "Per-site surplus over time"))
-    sz = result.sizing
-    if sz is not None:
-        plot_alternatives(sz, folder / "alternatives.png")
-        made.append(("alternatives.png", "Sizes and costs per alternative"))
-        if sz.verified is not None and sz.verified.study.supply.ess:
-            key = next(iter(sz.verified.runs))
-            plot_soc(sz.verified.runs[key], key, folder / "soc.png")
-            made.append(("soc.png", "State of charge of the chosen ESS (verification run)"))
+    yield ("surplus_profiles.png",
+           f"Surplus over time at the top sites [kW], {first['period'].iloc[0]} window",
+           lambda: surplus_profiles_figure(first, top))
+    period = study.timetable.periods[0].name
+    if tt is not None and (period, "up") in tt.trips:
+        yield ("trip.png", f"Speed [km/h] and pantograph power [MW] of one trip ({period}, "
+               f"up direction)", lambda: _trip_figure(tt.trips[(period, "up")], study,
+                                                      f"{period}, up direction"))
+
+
+def _busiest_ess_run(prof) -> str:
+    """The run key where the ESS move most energy (charge) per hour of window."""
+    import numpy as np
+
+    def per_hour(run) -> float:
+        return float(np.maximum(run.result.p_ess_w, 0.0).sum() * run.dt_s
+                     / max(run.t_s[-1] - run.t_s[0] + run.dt_s, 1.0))
+    return max(prof.runs, key=lambda k: per_hour(prof.runs[k]))
+
+
+def _trip_figure(trip, study, title: str):
+    import numpy as np
+
+    t = trip.t_s
+    dt = np.diff(t)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        p = np.where(dt > 0, np.diff(trip.e_elec_j) / dt, np.nan) / 1e6
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(WIDTH_IN, 6), sharex=True,
+                                   layout="constrained")
+    ax1.plot(t, trip.v_mps * 3.6)
+    ax1.set_ylabel("speed [km/h]")
+    ax1.grid(True, alpha=0.3)
+    ax2.step(t[:-1], p, where="post", linewidth=0.8)
+    ax2.axhline(0.0, color="k", linewidth=0.6)
+    ax2.set_ylabel("P_elec at the pantograph [MW]")
+    ax2.set_xlabel("time since departure [s]")
+    ax2.grid(True, alpha=0.3)
+    names = [s.name for s in study.line.stations]
+    fig.suptitle(f"{study.name or 'study'}: {names[0]} to {names[-1]}, {title}")
+    return fig
+
+
+def report_plots(result, folder: Path) -> list[tuple[str, str]]:
+    """Write the PNGs of an ``essize run`` report (a :class:`essize.pipeline.RunResult`)
+    into ``folder``: (file name, caption) each, in the order the report shows them, the
+    key plots first: ``line_diagram.png``, ``energy_balance.png``, ``alternatives.png``
+    (with a sizing block); then ``voltage_envelope.png``, ``substation_load.png``,
+    ``surplus_per_site.png``, ``soc.png`` (when the chosen plan has an ESS),
+    ``surplus_profiles.png`` and ``trip.png``."""
+    made = []
+    for name, caption, make in _report_figures(result):
+        save_figure(make(), Path(folder) / name)
+        made.append((name, caption))
     return made
