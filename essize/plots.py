@@ -1012,7 +1012,8 @@ def tornado_figure(result, outputs):
     result at the low and the high value."""
     from matplotlib.patches import Patch
 
-    fig, axes = plt.subplots(1, len(outputs), figsize=(13, 1.6 + 0.45 * len(result.rows)),
+    fig, axes = plt.subplots(1, len(outputs),
+                             figsize=(WIDTH_IN, 1.6 + 0.45 * len(result.rows)),
                              layout="constrained", squeeze=False)
     for j, (ax, out) in enumerate(zip(axes[0], outputs, strict=True)):
         ranked = result.ranked(out).iloc[::-1]
@@ -1020,8 +1021,11 @@ def tornado_figure(result, outputs):
         rows = ranked.to_dict(orient="records")
         for i, row in enumerate(rows):
             lo, hi = float(row[f"{out}_low"] or 0.0), float(row[f"{out}_high"] or 0.0)
-            ax.barh(i, lo - base, left=base, color="tab:blue")
-            ax.barh(i, hi - base, left=base, color="tab:orange")
+            # the longer bar first: where both lie on one side of the base, both show
+            for v, colour in sorted(((lo, "tab:blue"), (hi, "tab:orange")),
+                                    key=lambda b: -abs(b[0] - base)):
+                ax.barh(i, v - base, left=base, color=colour, height=0.7 if
+                        abs(v - base) == max(abs(lo - base), abs(hi - base)) else 0.4)
         ax.set_yticks(range(len(rows)),
                       [f"{r['key']} ({r['low']}:{r['high']})" for r in rows] if j == 0
                       else [""] * len(rows), fontsize=7)
