@@ -218,6 +218,17 @@ def _thousands(ax, axis: str = "y") -> None:
     (ax.yaxis if axis == "y" else ax.xaxis).set_major_formatter(fmt)
 
 
+NOISE = 1e-6   # relative to the largest value shown: below it a value is shown as 0
+
+
+def _amount(v: float, scale: float = 1.0) -> str:
+    """A value for a bar label: thousands separators, two significant digits below 10, and
+    0 for numerical noise (below :data:`NOISE` x ``scale`` or 0.005)."""
+    if abs(v) < max(NOISE * abs(scale), 0.005):
+        return "0"
+    return f"{v:,.0f}" if abs(v) >= 10 else f"{v:.2g}"
+
+
 def _study_name(result) -> str:
     return result.study.name or "study"
 
@@ -283,14 +294,34 @@ def chosen_devices(result, alternative: str | None = None) -> pd.DataFrame:
 
 
 def device_text(row) -> str:
-    """One device in words with its size: ``ESS (li-ion) 120 kWh / 1,500 kW`` or
-    ``inverter 755 kW``."""
+    """One device and its size on two lines: ``ESS li-ion`` / ``120 kWh, 1,500 kW``, or
+    ``inverter`` / ``755 kW``."""
     if row.device == "inverter":
-        return f"inverter {row.inverter_kw:,.0f} kW, on above {row.inverter_on_v:,.0f} V"
+        return f"inverter\n{row.inverter_kw:,.0f} kW"
     e = f"{row.energy_kwh:,.0f}" if row.energy_kwh >= 10 else f"{row.energy_kwh:.3g}"
-    return (f"ESS ({row.technology}) {e} kWh / {row.power_kw:,.0f} kW\n"
-            f"charges above {row.charge_above_v:,.0f} V, "
-            f"discharges below {row.discharge_below_v:,.0f} V")
+    return f"ESS {row.technology}\n{e} kWh, {row.power_kw:,.0f} kW"
+
+
+def thresholds_text(devices: pd.DataFrame) -> str:
+    """The controller thresholds of a plan's devices in words [V] (one set per plan)."""
+    parts = []
+    ess = devices[devices["device"] == "ESS"]
+    if len(ess):
+        parts.append(f"ESS charge above {ess['charge_above_v'].iloc[0]:,.0f} V and "
+                     f"discharge below {ess['discharge_below_v'].iloc[0]:,.0f} V")
+    inv = devices[devices["device"] == "inverter"]
+    if len(inv):
+        parts.append(f"inverters return power above {inv['inverter_on_v'].iloc[0]:,.0f} V")
+    return ("Controller: " + "; ".join(parts)) if parts else ""
+
+
+def _levels(kms: list[float], gap_km: float, n: int = 3) -> list[int]:
+    """Heights (0 .. n - 1) for labels along the chainage: a label closer than ``gap_km``
+    to the one before it goes one level further out."""
+    out: list[int] = []
+    for i, km in enumerate(kms):
+        out.append((out[-1] + 1) % n if i and km - kms[i - 1] < gap_km else 0)
+    return out
 
 
 # -- 1. line diagram ---------------------------------------------------------------------
@@ -359,21 +390,28 @@ def _draw_line(ax, result, alternative: str | None) -> None:
                     arrowprops={"arrowstyle": "-", "color": "grey"})
     devices = chosen_devices(result, alternative)
     plan = alternative or (result.sizing.best if result.sizing is not None else None)
+    gap = 0.1 * span                      # about a label's width
     ess_rows = devices[devices["device"] == "ESS"].sort_values("km")
-    for i, row in enumerate(ess_rows.itertuples()):
-        # above the station; neighbours alternate in height
-        ax.annotate(device_text(row), (row.km, 0.0), xytext=(0, 45 + 50 * (i % 2)),
+    for row, level in zip(ess_rows.itertuples(), _levels(list(ess_rows["km"]), gap),
+                          strict=True):
+        # above the station; a close neighbour one level higher
+        ax.annotate(device_text(row), (row.km, 0.0), xytext=(0, 42 + 30 * level),
                     textcoords="offset points", ha="center", va="bottom", fontsize=8,
                     bbox={"boxstyle": "round", "fc": "#fff4d6", "ec": "tab:orange"},
                     arrowprops={"arrowstyle": "->", "color": "k", "shrinkB": 16})
-    for row in devices[devices["device"] == "inverter"].itertuples():
-        # under the substation's own label
+    inv_rows = devices[devices["device"] == "inverter"].sort_values("km")
+    for row, level in zip(inv_rows.itertuples(), _levels(list(inv_rows["km"]), gap),
+                          strict=True):
+        # under the substation's own label; a close neighbour one level lower
         ax.annotate(device_text(row), (row.km, -0.45),
-                    xytext=(0, -14 - 11 * lines_below.get(row.km, 1)),
+                    xytext=(0, -14 - 11 * lines_below.get(row.km, 1) - 28 * level),
                     textcoords="offset points", ha="center", va="top", fontsize=8,
                     bbox={"boxstyle": "round", "fc": "#e6f0ff", "ec": "tab:blue"})
-    has_inv = (devices["device"] == "inverter").any()
-    ax.set_ylim(-1.9 if has_inv else -1.25, 1.6 if len(ess_rows) else 1.0)
+    note = thresholds_text(devices)
+    if note:
+        ax.text(0.0, 1.0, note, transform=ax.transAxes, fontsize=8, va="top")
+    has_inv = len(inv_rows) > 0
+    ax.set_ylim(-2.0 if has_inv else -1.25, 1.7 if len(ess_rows) else 1.0)
     ax.set_yticks([])
     ax.tick_params(axis="x", length=0)
     for spine in ("left", "right", "top", "bottom"):
@@ -409,7 +447,7 @@ def _draw_site_surplus(ax_s, result, span: float) -> None:
             abs(float(o) - km) < 1e-9 for o in sites["km"][sites.index != site]) else km
         ax_s.bar(x, mwh, width, color="tab:blue" if kind == "station" else "tab:red",
                  edgecolor="k", linewidth=0.5)
-        ax_s.annotate(f"{mwh:,.0f}" if mwh >= 10 else f"{mwh:.2g}", (x, mwh),
+        ax_s.annotate(_amount(mwh), (x, mwh),
                       xytext=(0, 2), textcoords="offset points", ha="center", fontsize=7)
     from matplotlib.patches import Patch
 
@@ -494,7 +532,7 @@ def _run_keys(prof) -> list[tuple[str, str, str]]:
     return [(str(r.run), str(r.scenario), str(r.period)) for r in rows.itertuples()]
 
 
-def voltage_envelope_figure(result, bin_m: float = 50.0):
+def voltage_envelope_figure(result, bin_m: float | None = None):
     """Lowest and highest train voltage along the line [V] per period (colour) and load
     scenario (line style), without devices and, where the chosen plan invests, with it
     (a second panel); EN 50163 limits for the nominal voltage (U_min1, U_max1, U_max2) and
@@ -503,6 +541,8 @@ def voltage_envelope_figure(result, bin_m: float = 50.0):
 
     study = result.study
     x0, x1 = study.line.first_km, study.line.last_km
+    if bin_m is None:                     # 50 m, or 200 bins on a longer line
+        bin_m = max(50.0, (x1 - x0) * 1e3 / 200)
     n = int(np.clip(round((x1 - x0) * 1e3 / bin_m), 10, 400))
     edges = np.linspace(x0, x1, n + 1)
     mid = 0.5 * (edges[:-1] + edges[1:])
@@ -546,7 +586,7 @@ def voltage_envelope_figure(result, bin_m: float = 50.0):
                    rotation=30 if len(study.line.stations) > 8 else 0)
     axes[-1, 0].set_xlabel("chainage [km] (red: substations)")
     fig.suptitle(f"{_study_name(result)}: lowest and highest train voltage along the line, "
-                 f"in {bin_m:g} m bins")
+                 f"in {bin_m:,.0f} m bins")
     return fig
 
 
@@ -663,7 +703,9 @@ def substation_load_figure(result):
             ax.hlines(r, i - 0.45, i + 0.45, color="k", linewidth=2.0,
                       label="rated DC power" if i == 0 else None)
             ax.annotate(f"rating {r:,.0f} kW", (i, r), xytext=(0, 3),
-                        textcoords="offset points", ha="center", fontsize=8)
+                        textcoords="offset points", ha="center", fontsize=8,
+                        bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none",
+                              "alpha": 0.8})
     _category_ticks(ax, subs)
     ax.set_xlabel("substation")
     ax.set_ylabel("DC output power [kW]")
@@ -686,10 +728,10 @@ def plot_substation_load(result, path: Path) -> Path:
 
 # -- 4. per-site surplus by period -------------------------------------------------------
 
-def site_surplus_figure(wide: pd.DataFrame, kind: dict[str, str] | None = None,
-                        km: dict[str, float] | None = None):
-    """Bars of the surplus per site (groups, in the given order) and period (bars) per
-    hour of service [kWh/h]: what a receptive device there would absorb."""
+def site_surplus_figure(wide: pd.DataFrame, km: dict[str, float] | None = None):
+    """Bars of the surplus per site (groups, in the given order; ``km`` its chainage
+    [km] for the labels) and period (bars) per hour of service [kWh/h]: what a receptive
+    device there would absorb."""
     fig, ax = plt.subplots(figsize=(WIDTH_IN, 4.8), layout="constrained")
     wide.plot.bar(ax=ax, width=0.85, edgecolor="k", linewidth=0.3)
     labels = [f"{s} ({km[s]:g} km)" if km and s in km else str(s) for s in wide.index]
@@ -833,7 +875,7 @@ def alternatives_figure(sizing):
     sim = v.get("simulated_net_benefit_eur_per_year")
     if sim is not None and v.get("alternative") in names:
         i = names.index(v["alternative"])
-        ax2.plot(x[i] + 0.27, float(sim), "D", color="k", markersize=7,
+        ax2.plot(x[i] + 0.45, float(sim), "D", color="k", markersize=7,
                  label="net benefit in the network (verification)")
     ax2.axhline(0.0, color="k", linewidth=0.6)
     _category_ticks(ax2, labels)
@@ -893,10 +935,8 @@ def annual_energy_balance(prof) -> dict[str, float]:
     not burnt (taken by other trains, ESS or inverters)."""
     eb = prof.energy_balance()
     days = _days_per_year(prof)
-    w = prof.weights
-    rows = prof.periods
-    regen_day = sum(float(w[sc]) * float((b["regenerated_kwh_per_h"] * b["hours"]).sum())
-                    for sc, b in rows.groupby("scenario", sort=False))
+    regen_day = sum(float(w) * _regenerated_kwh_per_day(prof, str(sc))
+                    for sc, w in prof.weights.items())
     k = days / 1e3
     ess_net = eb["ess_charge_kwh"] - eb["ess_discharge_kwh"]
     regen = regen_day * k
@@ -912,16 +952,38 @@ def annual_energy_balance(prof) -> dict[str, float]:
             "recovered_mwh_per_year": regen - eb["resistor_kwh"] * k}
 
 
+def _regenerated_kwh_per_day(prof, scenario: str) -> float:
+    """Energy the trains regenerate at their pantographs (before any resistor) over one
+    scenario's service day [kWh/day], counted as
+    :meth:`essize.profiles.ProfileResult.scenario_balance` counts the runs (a steady-state
+    window scaled to its period's hours, a whole-day run once)."""
+    import numpy as np
+
+    total, whole = 0.0, set()
+    for row in prof.periods[prof.periods["scenario"] == scenario].itertuples():
+        run = prof.runs[row.run]
+        if not run.periodic:
+            if row.run in whole:
+                continue
+            whole.add(row.run)
+        kwh = float(-np.minimum(run.result.p_demand_w, 0.0).sum()) * run.dt_s / 3.6e6
+        total += kwh * (row.scale if run.periodic else 1.0)
+    return total
+
+
 def energy_balance_figure(result):
     """Stacked horizontal bars of the energy balance over a year [MWh/yr]: for the network
     without devices and, where the chosen plan invests, with it (the verification's
     network run), where the energy comes from and where it goes
-    (:func:`annual_energy_balance`)."""
+    (:func:`annual_energy_balance`), with the braking energy reused and burnt in words;
+    below, the smaller terms (losses, burnt, exported) side by side per case."""
     cases = [("no device", annual_energy_balance(result.profiles))]
     sz = result.sizing
     if sz is not None and sz.verified is not None and not chosen_devices(result).empty:
         cases.append((f"chosen plan ({sz.best})", annual_energy_balance(sz.verified)))
-    fig, ax = plt.subplots(figsize=(WIDTH_IN, 1.6 + 1.5 * len(cases)), layout="constrained")
+    fig, (ax, ax2) = plt.subplots(
+        2, 1, figsize=(WIDTH_IN, 5.6 + 1.5 * len(cases)), layout="constrained",
+        gridspec_kw={"height_ratios": [1.2 + 1.5 * len(cases), 3.2]})
     y, labels = 0.0, []
     top = max(sum(b[key] for key, _, _ in BALANCE_SOURCES) for _, b in cases)
     shown: set[str] = set()
@@ -957,11 +1019,47 @@ def energy_balance_figure(result):
     ax.set_xlim(0, top * 1.05)
     _thousands(ax, "x")
     ax.grid(True, axis="x", alpha=0.3)
-    fig.legend(fontsize=7, ncol=3, loc="outside lower center")
+    ax.legend(fontsize=7, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.22))
     days = _days_per_year(result.profiles)
-    ax.set_title(f"{_study_name(result)}: energy balance of the network over a year "
-                 f"({days:g} service days)")
+    ax.set_title(f"Where the energy comes from and where it goes, per year ({days:g} "
+                 f"service days)", fontsize=10)
+    _small_terms(ax2, cases)
+    fig.suptitle(f"{_study_name(result)}: energy balance of the network")
     return fig
+
+
+SMALL_TERMS = (("conductor_losses_mwh_per_year", "conductor\nlosses"),
+               ("substation_losses_mwh_per_year", "substation and\ninverter losses"),
+               ("burnt_mwh_per_year", "burnt in\nresistors"),
+               ("ess_losses_mwh_per_year", "ESS losses"),
+               ("returned_ac_mwh_per_year", "returned to\nthe grid"))
+
+
+def _small_terms(ax, cases: list[tuple[str, dict[str, float]]]) -> None:
+    """Grouped bars of the balance's smaller terms [MWh/yr], one bar per case."""
+    import numpy as np
+
+    terms = [(k, label) for k, label in SMALL_TERMS
+             if any(abs(b[k]) > 0.005 for _, b in cases)]
+    x = np.arange(len(terms))
+    w = 0.8 / len(cases)
+    top = max((b[k] for _, b in cases for k, _ in terms), default=1.0)
+    for j, (name, bal) in enumerate(cases):
+        xs = x - 0.4 + (j + 0.5) * w
+        values = [bal[k] for k, _ in terms]
+        ax.bar(xs, values, w * 0.9, color=("tab:grey", "tab:green", "tab:blue")[j % 3],
+               label=name)
+        for xi, v in zip(xs, values, strict=True):
+            ax.annotate(_amount(v, top), (xi, v), xytext=(0, 2), textcoords="offset points",
+                        ha="center", fontsize=7)
+    ax.set_xticks(x, [label for _, label in terms], fontsize=8)
+    ax.set_xlabel("term of the balance")
+    ax.set_ylabel("energy per year [MWh/yr]")
+    ax.set_ylim(0, max(top, 1e-3) * 1.15)
+    _thousands(ax)
+    ax.grid(True, axis="y", alpha=0.3)
+    ax.legend(fontsize=8, title="case", title_fontsize=8)
+    ax.set_title("The smaller terms side by side", fontsize=10)
 
 
 def plot_energy_balance(result, path: Path) -> Path:

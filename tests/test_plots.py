@@ -178,13 +178,22 @@ def test_line_diagram_names_each_chosen_device_with_its_size(result) -> None:
     assert devices["km"].iloc[0] == pytest.approx(1.2)
     fig = plots.line_diagram_figure(result)
     try:
-        texts = [t for t in fig.axes[0].texts if "ESS" in t.get_text()]
+        texts = [t for t in fig.axes[0].texts if t.get_text().startswith("ESS")]
         assert len(texts) == 1
         text = texts[0].get_text()
         e, p = float(sol.energy_kwh.sum()), float(sol.power_kw.sum())
         assert f"{e:,.0f} kWh" in text
         assert f"{p:,.0f} kW" in text
         assert texts[0].xy[0] == pytest.approx(1.2)          # at B
+        assert text == f"ESS supercapacitor\n{e:,.0f} kWh, {p:,.0f} kW"
+        # the plan's controller thresholds, once
+        from essize.sizing import controller_thresholds
+
+        charge, discharge, _ = (result.sizing.alternatives["ess"].thresholds
+                                or controller_thresholds(result.study))
+        notes = [t.get_text() for t in fig.axes[0].texts if t.get_text().startswith("Contr")]
+        assert notes == [f"Controller: ESS charge above {charge:,.0f} V and discharge below "
+                         f"{discharge:,.0f} V"]
         # stations and substations (with their ratings) by name
         names = " ".join(t.get_text() for t in fig.axes[0].texts)
         for n in ("A", "B", "C", "S1", "S2", "2,000 kW", "out of service in: S2 out"):
@@ -203,7 +212,7 @@ def test_line_diagram_of_the_reversible_plan_names_its_inverter(result) -> None:
     try:
         texts = [t for t in fig.axes[0].texts if t.get_text().startswith("inverter")]
         assert len(texts) == 1
-        assert f"inverter {sol.inverter_kw:,.0f} kW" in texts[0].get_text()
+        assert texts[0].get_text() == f"inverter\n{sol.inverter_kw:,.0f} kW"
         assert texts[0].xy[0] == pytest.approx(2.5)          # at S2
         assert _texts_inside(fig) == []
     finally:
@@ -288,6 +297,13 @@ def test_substation_loads_against_their_ratings(result) -> None:
     out = loads[loads["scenario"] == "S2 out"].set_index("substation")
     assert not out.loc["S2", "in_service"]
     assert out.loc["S2", "peak_kw"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_labels_along_the_line_step_out_when_close() -> None:
+    assert plots._levels([0.0, 0.05, 0.1, 0.15, 2.0], gap_km=0.2) == [0, 1, 2, 0, 0]
+    assert plots._amount(3.881e-16, 100.0) == "0"
+    assert plots._amount(41_632.4) == "41,632"
+    assert plots._amount(7.34) == "7.3"
 
 
 def test_rolling_peak_wraps_a_periodic_window() -> None:
