@@ -1,4 +1,11 @@
-"""Plots (matplotlib, non-interactive Agg backend). Each function writes one PNG."""
+"""Plots (matplotlib, non-interactive Agg backend).
+
+The paper's figures (``plot_paper_figure``, ``plot_circuit``), a trip (``plot_trip``) and a
+network run (``plot_network``) each write one PNG. The plots of an ``essize run`` report
+come in pairs: ``*_figure`` returns the matplotlib Figure (for a notebook, or to restyle),
+``plot_*`` writes it; :func:`report_plots` writes them all in the report's order, the key
+plots first (line diagram, energy balance, costs and benefits per alternative).
+"""
 
 from __future__ import annotations
 
@@ -91,26 +98,8 @@ def plot_paper_figure(name: str, frame: pd.DataFrame, path: Path) -> None:
 
 
 def plot_trip(trip, study, path: Path, title: str) -> None:
-    """Speed and pantograph power of one trip over time (two panels)."""
-    import numpy as np
-
-    t = trip.t_s
-    dt = np.diff(t)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        p = np.where(dt > 0, np.diff(trip.e_elec_j) / dt, np.nan) / 1e6
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(11, 6), sharex=True, layout="constrained")
-    ax1.plot(t, trip.v_mps * 3.6)
-    ax1.set_ylabel("speed [km/h]")
-    ax1.grid(True, alpha=0.3)
-    ax2.step(t[:-1], p, where="post", linewidth=0.8)
-    ax2.axhline(0.0, color="k", linewidth=0.6)
-    ax2.set_ylabel("P_elec at the pantograph [MW]")
-    ax2.set_xlabel("time since departure [s]")
-    ax2.grid(True, alpha=0.3)
-    names = [s.name for s in study.line.stations]
-    fig.suptitle(f"{study.name or 'study'}: {names[0]} to {names[-1]}, {title}")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    """Speed [km/h] and pantograph power [MW] of one trip over time (two panels)."""
+    save_figure(_trip_figure(trip, study, title), path, dpi=110)
 
 
 def plot_network(run, result, path: Path, scenario: str | None = None) -> None:
