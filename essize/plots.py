@@ -324,9 +324,10 @@ def line_diagram_figure(result, alternative: str | None = None):
     line = result.study.line
     x0, x1 = line.first_km, line.last_km
     span = max(x1 - x0, 1e-6)
+    bare = chosen_devices(result, alternative).empty      # a lower top panel
     fig, (ax, ax_s, ax_g) = plt.subplots(
-        3, 1, figsize=(WIDTH_IN, 8.0), sharex=True, layout="constrained",
-        gridspec_kw={"height_ratios": [2.4, 1.3, 1.0]})
+        3, 1, figsize=(WIDTH_IN, 7.0 if bare else 8.0), sharex=True, layout="constrained",
+        gridspec_kw={"height_ratios": [1.5 if bare else 2.4, 1.3, 1.0]})
     _draw_line(ax, result, alternative)
     _draw_site_surplus(ax_s, result, span)
     _draw_gradients(ax_g, line)
