@@ -16,8 +16,10 @@ from essize.config import validate_study
 from essize.plans import InverterPlan, Plan, evaluate, plan_of
 from essize.sizing.coupling import (
     ALPHA_RANGE,
+    MIN_PROBE_KW,
     probe_study,
     simulate_runs,
+    site_scales,
     step_factors,
 )
 from tests.test_sizing import small_line_data
@@ -260,3 +262,18 @@ def test_an_inverter_in_the_loop_takes_what_its_controller_takes() -> None:
         e, False, True, bounds=Bounds(zero, zero, zero, zero, 200.0, 400.0))
     assert sol.inverter_kw == pytest.approx(200.0, rel=1e-6)
     assert sol.taken_kwh_per_year == pytest.approx(100.0 + 200.0 + 200.0, rel=1e-6)
+
+
+def test_each_site_steps_by_its_own_device() -> None:
+    """The trust region's power step per site (hand values): a 31.2 kW ESS steps by the
+    floor of 200 kW, not by the 650 kW inverter elsewhere; the inverter by its own 650 kW;
+    a site without a device by the plan's largest device."""
+    from types import SimpleNamespace
+
+    def sol(p_kw: float, inv_kw: float) -> SimpleNamespace:
+        return SimpleNamespace(power_kw=np.array([p_kw]), inverter_kw=inv_kw)
+
+    sites = {"A": sol(31.2, 0.0), "B": sol(0.0, 650.0), "C": sol(0.0, 0.0)}
+    scales = site_scales(sites, ["A", "B", "C", "D"])
+    assert scales == {"A": MIN_PROBE_KW, "B": 650.0, "C": 650.0, "D": 650.0}
+    assert site_scales({}, ["A"]) == {"A": MIN_PROBE_KW}

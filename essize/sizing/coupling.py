@@ -12,9 +12,10 @@ simulated operating point, and the loop is closed by simulation (sequential line
 programming with a trust region, e.g. J. Nocedal, S. J. Wright, "Numerical
 Optimization", 2nd ed., Springer 2006, ch. 4 and 18):
 
-1. **Probe.** The current plan, with every candidate site of the alternative given
-   ``rho`` x S more power (S: :func:`probe_scale`, at least ``MIN_PROBE_KW``) and every
-   ESS ``rho`` x S_E more energy (S_E = S x ``PROBE_SECONDS``; the first technology's
+1. **Probe.** The current plan, with every candidate site i of the alternative given
+   ``rho`` x S_i more power (S_i: the site's own device, at least ``MIN_PROBE_KW``,
+   :func:`site_scales`) and every ESS ``rho`` x S_E,i more energy (S_E,i = S_i x
+   ``PROBE_SECONDS``; the first technology's
    state-of-charge window, the state of charge cyclic as built), is simulated in every
    load scenario and period at the plan's controller thresholds. Per step t and site i it
    gives what the site absorbs, a_it (inverter intake, ESS charge) and discharges, g_it:
@@ -34,7 +35,8 @@ Optimization", 2nd ed., Springer 2006, ch. 4 and 18):
    efficiency, exactly.
 3. **Program.** Each site's program (:class:`essize.sizing.SiteProgram`) is solved with
    a_it as its surplus, g_it as its demand and those values per step; its capacities are
-   bounded by the probe's (the trust region: power and energy at most the probe's). An
+   bounded by the probe's (the trust region: each site's power within +- ``rho`` S_i and
+   energy within +- ``rho`` S_E,i of the plan's, and at most the probe's). An
    inverter's controller takes all it is offered up to its rating, so its intake is
    floored at the secant of min(a_it, P) over the trust region
    (:meth:`essize.sizing.SiteProgram.prepare`): the program cannot decline intake worth
@@ -292,6 +294,22 @@ def probe_scale(sites: dict[str, Any]) -> float:
     return max([MIN_PROBE_KW, *top])
 
 
+def site_scales(sites: dict[str, Any], labels: Any) -> dict[str, float]:
+    """Each candidate site's probe and trust-region power step S_i [kW]: its own largest
+    device (ESS power or inverter rating), at least ``MIN_PROBE_KW``; a site without a
+    device gets the plan's :func:`probe_scale`. (One scale for every site, the largest
+    device's, let a small device at one site move by the largest one's step: on the
+    example's supercapacitor case, ``both`` then settled at a plan earning a quarter of
+    the one found with each site on its own scale.)"""
+    scale = probe_scale(sites) if sites else MIN_PROBE_KW
+    out = {}
+    for site in labels:
+        sol = sites.get(site)
+        own = max(float(sol.power_kw.sum()), float(sol.inverter_kw)) if sol else 0.0
+        out[site] = max(MIN_PROBE_KW, own) if own > 0 else scale
+    return out
+
+
 # --------------------------------------------------------------------------------------
 # The loop
 
@@ -391,7 +409,7 @@ class _Loop:
     progress: Any = NO_PROGRESS
 
     def solve_all(self, best: Coupled, datas: dict[str, Any], meters: list[MeterWindow],
-                  step_kw: float, step_kwh: float) -> tuple[Any, Any]:
+                  step_kw: Any, step_kwh: Any) -> tuple[Any, Any]:
         """Every site's program from ``datas``, solved with its capacities held at the
         centre's (the model's value there) and within the trust region (the step): the two
         plans. Without a demand charge the sites' programs are independent: built and
@@ -408,7 +426,8 @@ class _Loop:
                 continue
             centre = best.alternative.sites.get(site)
             bounds = [_bounds(centre, len(techs), ess_site is not None, sub is not None,
-                              step_kw, step_kwh, fixed) for fixed in (True, False)]
+                              step_kw[site], step_kwh[site], fixed)
+                      for fixed in (True, False)]
             jobs.append((datas[site], techs, False, self.econ, ess_site is not None,
                          sub is not None, self.solver, f"{label}, site {site}", bounds))
             sites.append(site)
@@ -458,18 +477,18 @@ class _Loop:
         for n_iter in range(iterations):
             self.progress.advance()
             current = best.alternative.sites
-            scale = probe_scale(current) if current else MIN_PROBE_KW
-            step_kw, step_kwh = rho * scale, rho * scale * PROBE_SECONDS / 3600.0
+            step_kw = {site: rho * s for site, s in site_scales(current, self.labels).items()}
+            step_kwh = {site: s * PROBE_SECONDS / 3600.0 for site, s in step_kw.items()}
             inv_probe, ess_probe, ess_energy = {}, {}, {}
             for site, (sub, ess_site) in self.labels.items():
                 sol = current.get(site)
                 if sub is not None:
-                    inv_probe[sub] = (float(sol.inverter_kw) if sol else 0.0) + step_kw
+                    inv_probe[sub] = (float(sol.inverter_kw) if sol else 0.0) + step_kw[site]
                 if ess_site is not None:
                     ess_probe[ess_site] = (float(sol.power_kw.sum()) if sol else 0.0) \
-                        + step_kw
+                        + step_kw[site]
                     ess_energy[ess_site] = (float(sol.energy_kwh.sum()) if sol else 0.0) \
-                        + step_kwh
+                        + step_kwh[site]
             probe = probe_study(self.study, inv_probe, ess_probe,
                                 best.alternative.thresholds, ess_energy)
             try:
