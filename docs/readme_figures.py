@@ -1,0 +1,220 @@
+"""Regenerate the command outputs README.md quotes, from the current code.
+
+README.md marks each quoted output as
+
+    <!-- figures:NAME -->
+    ```
+    $ essize ...
+    (the output, or an excerpt of it)
+    ```
+    <!-- /figures:NAME -->
+
+and this script runs each command (in-process, through typer's CliRunner, from the
+repository's root, as the README writes it) and rewrites what is between the markers.
+Only deterministic, fast outputs are here (each a few seconds at most); timings and the
+sizing's figures, which take minutes, are quoted from ``bench/`` output with the machine
+and date beside them.
+
+    python docs/readme_figures.py            # rewrite the marked blocks of README.md
+    python docs/readme_figures.py --check    # exit 1 naming the blocks that differ
+
+An excerpt keeps the table titles, header rows and chosen data rows of the sections it
+names; box-drawing border lines are dropped, and whatever else is left out shows as
+``...``. Tables are as rich draws them on a pipe (150 characters wide, as ``essize`` does
+when its output is not a terminal): the commands are run in a child process whose
+standard output is a pipe, whatever the terminal this script is started from.
+tests/test_readme.py checks that README.md equals what :func:`generate` gives.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+BORDER = tuple("┏┡└┌├╭╰╞┗")
+MARK = re.compile(r"(<!-- figures:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- /figures:(?P=name) -->)",
+                  re.S)
+
+
+@dataclass(frozen=True)
+class Section:
+    """Which part of one table (or line) of the output to keep: ``title`` matches the
+    line that starts it; ``rows`` match the data rows kept (None: all); ``columns`` is how
+    many leading columns to keep (None: all; the rest shows as ``...``)."""
+
+    title: str
+    rows: tuple[str, ...] | None = None
+    columns: int | None = None
+
+
+@dataclass(frozen=True)
+class Block:
+    """A README block: the command (as the README shows it after ``$``), the sections of
+    its output kept (empty: the whole output) and substitutions (regex, replacement)
+    applied to the output (paths of this machine, long lists)."""
+
+    command: str
+    sections: tuple[Section, ...] = ()
+    subs: tuple[tuple[str, str], ...] = ()
+    exit_code: int = 0
+    extra: dict = field(default_factory=dict)
+
+
+ROOT_SUB = (re.escape(str(ROOT)) + r"/(?:configs/)?", ".../")
+
+BLOCKS: dict[str, Block] = {
+    "regen": Block("essize regen"),
+    "paper": Block("essize paper", (
+        Section(r"^Fig\. 6 on the Section IV circuit", (
+            r"powering: energy at the pantograph", r"braking: energy at the pantograph",
+            r"lowest train voltage", r"energy burnt in the braking resistor")),)),
+    "timetable": Block("essize timetable configs/example-metro.yaml --period am-peak", (
+        Section(r"^Service periods", (r"^│ early ", r"^│ am-peak ")),
+        Section(r"^Interstations, am-peak", ()),
+        Section(r"^Stations, am-peak", (r"^│ Mill Lane ",)))),
+    "profile-example": Block("essize profile configs/example-metro.yaml", (
+        Section(r"^Network per period", (r"^│ weekday +│[^│]*│ early ", r"^│ weekday +│[^│]*│ am-peak ",
+                                         r"^│ SS5 outage +│[^│]*│ am-peak ")),
+        Section(r"^Energy balance over an average service day", None, 7))),
+    "profile-paper": Block("essize profile configs/paper-case.yaml", (
+        Section(r"^warning: supply\.regen_max_voltage_v"),
+        Section(r"^Network over the single run")),
+        subs=((r"(no-load voltage of supply\.substations\.0 \([^)]*\)),.*", r"\1, ..."),)),
+    "bad-input": Block("essize regen --set train.mass_t=-1 --set train.mass_tt=3",
+                       subs=(ROOT_SUB, (r"expected one of: .*", "expected one of: ...")),
+                       exit_code=2),
+}
+
+
+def _table_line(line: str) -> bool:
+    return line.startswith(("┃", "│")) or line.startswith(BORDER)
+
+
+def _cut(line: str, columns: int | None) -> str:
+    """``line`` (a table row) with only its first ``columns`` cells, then ``...``."""
+    if columns is None or not line.startswith(("┃", "│")):
+        return line
+    sep = line[0]
+    cells = line[1:].split(sep)
+    if len(cells) - 1 <= columns:          # the last split part is after the closing bar
+        return line
+    return sep + sep.join(cells[:columns]) + sep + " ... " + sep
+
+
+def excerpt(output: str, sections: tuple[Section, ...]) -> str:
+    """The lines of ``output`` the ``sections`` keep (see the module docstring)."""
+    lines = [line.rstrip() for line in output.splitlines()]
+    if not sections:
+        return "\n".join(line for line in lines if line)
+    kept: list[str] = []
+    current: Section | None = None
+    in_title = False
+    for line in lines:
+        if not line:
+            continue
+        table = _table_line(line)
+        if not table and (current is None or not in_title):
+            current = next((s for s in sections if re.search(s.title, line)), None)
+            in_title = True
+        elif table:
+            in_title = False
+        if line.startswith(BORDER):
+            continue
+        keep = current is not None and (
+            not table or line.startswith("┃") or current.rows is None
+            or any(re.search(r, line) for r in current.rows))
+        if keep:
+            kept.append(_cut(line, current.columns))
+        elif not kept or kept[-1] != "...":
+            kept.append("...")
+    return "\n".join(kept)
+
+
+def _run_all() -> dict[str, str]:
+    """Every block's text, run in this process (whose stdout must not be a terminal)."""
+    sys.path.insert(0, str(ROOT))
+    os.chdir(ROOT)
+    import shlex
+
+    from typer.testing import CliRunner
+
+    from essize.cli import app
+
+    runner = CliRunner()
+    texts = {}
+    for name, block in BLOCKS.items():
+        res = runner.invoke(app, shlex.split(block.command)[1:])
+        if res.exit_code != block.exit_code:
+            raise SystemExit(f"{block.command}: exit {res.exit_code}, expected "
+                             f"{block.exit_code}\n{res.output}")
+        out = res.output
+        for pattern, repl in block.subs:
+            out = re.sub(pattern, repl, out)
+        texts[name] = f"```\n$ {block.command}\n{excerpt(out, block.sections)}\n```\n"
+    return texts
+
+
+def generate() -> dict[str, str]:
+    """The text of every marked block (name -> fenced block), from a child process whose
+    standard output is a pipe (so rich draws the tables as on a pipe)."""
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("FORCE_COLOR", "COLUMNS", "TTY_COMPATIBLE", "TTY_INTERACTIVE")}
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    env.setdefault("ESSIZE_WORKERS", "1")
+    res = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--emit"],
+                         capture_output=True, text=True, cwd=ROOT, env=env, check=False)
+    if res.returncode != 0:
+        raise RuntimeError(f"docs/readme_figures.py --emit failed:\n{res.stdout}{res.stderr}")
+    return json.loads(res.stdout)
+
+
+def marked_blocks(text: str) -> dict[str, str]:
+    """The marked blocks of a README text (name -> text between the markers)."""
+    return {m.group("name"): m.group("body") for m in MARK.finditer(text)}
+
+
+def rewrite(text: str, blocks: dict[str, str]) -> str:
+    """``text`` with every marked block replaced by ``blocks[name]``."""
+    def one(m: re.Match) -> str:
+        return m.group(1) + blocks[m.group("name")] + m.group(4)
+    return MARK.sub(one, text)
+
+
+def main(argv: list[str]) -> int:
+    if argv == ["--emit"]:
+        json.dump(_run_all(), sys.stdout)
+        return 0
+    check = argv == ["--check"]
+    if argv and not check:
+        print(__doc__)
+        return 2
+    text = README.read_text(encoding="utf-8")
+    have = marked_blocks(text)
+    missing = sorted(set(BLOCKS) - set(have))
+    unknown = sorted(set(have) - set(BLOCKS))
+    if unknown:
+        print(f"README.md has markers this script does not know: {unknown}", file=sys.stderr)
+        return 1
+    blocks = generate()
+    differ = sorted(n for n in have if have[n] != blocks[n])
+    if check:
+        for name in missing:
+            print(f"README.md has no block {name}", file=sys.stderr)
+        for name in differ:
+            print(f"README.md block {name} differs from the current output", file=sys.stderr)
+        return 1 if differ or missing else 0
+    README.write_text(rewrite(text, blocks), encoding="utf-8")
+    print(f"README.md: {len(differ)} of {len(have)} blocks rewritten" + (
+        f"; no markers for {missing}" if missing else ""))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
