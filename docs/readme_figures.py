@@ -33,14 +33,14 @@ import os
 import re
 import subprocess
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 BORDER = tuple("┏┡└┌├╭╰╞┗")
-MARK = re.compile(r"(<!-- figures:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- /figures:(?P=name) -->)",
-                  re.S)
+MARK = re.compile(r"(<!-- figures:(?P<name>[\w-]+) -->\n)(?P<body>.*?)"
+                  r"(<!-- /figures:(?P=name) -->)", re.S)
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,6 @@ class Block:
     sections: tuple[Section, ...] = ()
     subs: tuple[tuple[str, str], ...] = ()
     exit_code: int = 0
-    extra: dict = field(default_factory=dict)
 
 
 ROOT_SUB = (re.escape(str(ROOT)) + r"/(?:configs/)?", ".../")
@@ -80,7 +79,8 @@ BLOCKS: dict[str, Block] = {
         Section(r"^Interstations, am-peak", ()),
         Section(r"^Stations, am-peak", (r"^│ Mill Lane ",)))),
     "profile-example": Block("essize profile configs/example-metro.yaml", (
-        Section(r"^Network per period", (r"^│ weekday +│[^│]*│ early ", r"^│ weekday +│[^│]*│ am-peak ",
+        Section(r"^Network per period", (r"^│ weekday +│[^│]*│ early ",
+                                         r"^│ weekday +│[^│]*│ am-peak ",
                                          r"^│ SS5 outage +│[^│]*│ am-peak ")),
         Section(r"^Energy balance over an average service day", None, 7))),
     "profile-paper": Block("essize profile configs/paper-case.yaml", (
