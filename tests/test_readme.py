@@ -17,11 +17,12 @@ names the README uses). The studies are made smaller in the folder, not on the c
 line (``essize sweep`` reads every ``--set`` as a variant, and ``compare`` of run folders
 takes none): :func:`shrink` gives ``configs/example-metro.yaml`` and the ``my-line.yaml``
 that ``essize init`` writes one load scenario (the weekday, 365 days) instead of three,
-the example only its am-peak period and its sizing without the network in the loop
-(``sizing.network_in_loop: []``; the coupled sizing of the example takes minutes,
-``python bench/coupled.py`` times it). ``essize run`` without a STUDY (the bundled
-example) is pointed at that copy (``essize.config.default_run_study_path``), and
-``ESSIZE_WORKERS=1`` keeps the runs in one process. The Dask command's placeholder
+one storage technology and no network in the sizing's loop (``sizing.network_in_loop:
+[]``; the coupled sizing of the example takes minutes, ``python bench/coupled.py`` times
+it), and the example only its am-peak period and two candidate sites of each kind.
+``essize run`` without a STUDY (the bundled example) is pointed at that copy
+(``essize.config.default_run_study_path``), and ``ESSIZE_WORKERS=1`` keeps the runs in
+one process. The Dask command's placeholder
 ``tcp://HEAD:8786`` runs as written: by then ``sweep.csv`` holds every variant of
 ``grid.yaml``, so the sweep resumes them all and contacts no cluster (a real cluster is
 tested in tests/test_workflow.py).
@@ -103,18 +104,22 @@ def readme_steps(text: str = TEXT) -> list[Step]:
 
 
 def shrink(path: Path) -> None:
-    """Make the study at ``path`` smaller, in place: its first load scenario only, on 365
-    days; for a study with an ``am-peak`` period, that period only and the sizing
-    without the network in the loop."""
+    """Make the study at ``path`` smaller, in place: its first load scenario only (on
+    365 days), the sizing with its first technology only and without the network in the
+    loop; for a study with an ``am-peak`` period (the example), that period only and two
+    candidate sites of each kind (the first and the last station and substation)."""
     data = yaml.safe_load(path.read_text(encoding="utf-8"))
     if data.get("scenarios"):
-        first = dict(data["scenarios"][0])
-        first.update(days_per_year=365)
-        data["scenarios"] = [first]
-    periods = data.get("timetable", {}).get("periods", [])
+        data["scenarios"] = [{**data["scenarios"][0], "days_per_year": 365}]
+    sizing = data["sizing"]
+    sizing["technologies"] = sizing["technologies"][:1]
+    sizing["network_in_loop"] = []
+    periods = data["timetable"]["periods"]
     if any(p["name"] == "am-peak" for p in periods):
         data["timetable"]["periods"] = [p for p in periods if p["name"] == "am-peak"]
-        data["sizing"]["network_in_loop"] = []
+        stations, substations = data["line"]["stations"], data["supply"]["substations"]
+        sizing["ess_sites"] = [stations[0]["name"], stations[-1]["name"]]
+        sizing["inverter_sites"] = [substations[0]["name"], substations[-1]["name"]]
     path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
 
 
