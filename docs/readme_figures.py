@@ -11,12 +11,13 @@ README.md marks each quoted output as
 
 and this script runs each command (in-process, through typer's CliRunner, from the
 repository's root, as the README writes it) and rewrites what is between the markers.
-Only deterministic, fast outputs are here (each a few seconds at most); timings and the
-sizing's figures, which take minutes, are quoted from ``bench/`` output with the machine
-and date beside them.
+Only deterministic outputs are here, no timings (those are quoted from ``bench/`` output
+with the machine and date beside them). Most take a few seconds; the ``slow`` ones (the
+example's sizing with the network in the loop: 1-3 minutes) are run only with ``--slow``.
 
-    python docs/readme_figures.py            # rewrite the marked blocks of README.md
-    python docs/readme_figures.py --check    # exit 1 naming the blocks that differ
+    python docs/readme_figures.py                   # rewrite the fast blocks of README.md
+    python docs/readme_figures.py --slow            # ... and the slow ones
+    python docs/readme_figures.py --check [--slow]  # exit 1 naming the blocks that differ
 
 An excerpt keeps the table titles, header rows and chosen data rows of the sections it
 names; box-drawing border lines are dropped, and whatever else is left out shows as
@@ -47,23 +48,27 @@ MARK = re.compile(r"(<!-- figures:(?P<name>[\w-]+) -->\n)(?P<body>.*?)"
 class Section:
     """Which part of one table (or line) of the output to keep: ``title`` matches the
     line that starts it; ``rows`` match the data rows kept (None: all); ``columns`` is how
-    many leading columns to keep (None: all; the rest shows as ``...``)."""
+    many leading columns to keep (None: all; the rest shows as ``...``); lines matching
+    ``exclude`` are left out (e.g. a timing printed right after a kept line)."""
 
     title: str
     rows: tuple[str, ...] | None = None
     columns: int | None = None
+    exclude: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
 class Block:
     """A README block: the command (as the README shows it after ``$``), the sections of
     its output kept (empty: the whole output) and substitutions (regex, replacement)
-    applied to the output (paths of this machine, long lists)."""
+    applied to the output (paths of this machine, long lists); ``slow``: run only on
+    request (not in the test suite)."""
 
     command: str
     sections: tuple[Section, ...] = ()
     subs: tuple[tuple[str, str], ...] = ()
     exit_code: int = 0
+    slow: bool = False
 
 
 ROOT_SUB = (re.escape(str(ROOT)) + r"/(?:configs/)?", ".../")
@@ -87,6 +92,12 @@ BLOCKS: dict[str, Block] = {
         Section(r"^warning: supply\.regen_max_voltage_v"),
         Section(r"^Network over the single run")),
         subs=((r"(no-load voltage of supply\.substations\.0 \([^)]*\)),.*", r"\1, ..."),)),
+    "size-example": Block("essize size configs/example-metro.yaml", (
+        Section(r"^Alternatives \(best"),
+        Section(r"^Sizes per alternative and site", (r"^│ reversible ",)),
+        Section(r"^Verification in the network", (r"predicted by the optimisation",
+                                                  r"simulated: fall in substation energy")),
+        Section(r"^difference simulated vs predicted", exclude=(r"^solver ",))), slow=True),
     "bad-input": Block("essize regen --set train.mass_t=-1 --set train.mass_tt=3",
                        subs=(ROOT_SUB, (r"expected one of: .*", "expected one of: ...")),
                        exit_code=2),
@@ -129,7 +140,8 @@ def excerpt(output: str, sections: tuple[Section, ...]) -> str:
             continue
         keep = current is not None and (
             not table or line.startswith("┃") or current.rows is None
-            or any(re.search(r, line) for r in current.rows))
+            or any(re.search(r, line) for r in current.rows)) and not any(
+            re.search(x, line) for x in current.exclude)
         if keep:
             kept.append(_cut(line, current.columns))
         elif not kept or kept[-1] != "...":
@@ -137,8 +149,9 @@ def excerpt(output: str, sections: tuple[Section, ...]) -> str:
     return "\n".join(kept)
 
 
-def _run_all() -> dict[str, str]:
-    """Every block's text, run in this process (whose stdout must not be a terminal)."""
+def _run_all(slow: bool) -> dict[str, str]:
+    """Every block's text (the slow ones too if ``slow``), run in this process (whose
+    stdout must not be a terminal)."""
     sys.path.insert(0, str(ROOT))
     os.chdir(ROOT)
     import shlex
@@ -150,6 +163,8 @@ def _run_all() -> dict[str, str]:
     runner = CliRunner()
     texts = {}
     for name, block in BLOCKS.items():
+        if block.slow and not slow:
+            continue
         res = runner.invoke(app, shlex.split(block.command)[1:])
         if res.exit_code != block.exit_code:
             raise SystemExit(f"{block.command}: exit {res.exit_code}, expected "
@@ -161,14 +176,16 @@ def _run_all() -> dict[str, str]:
     return texts
 
 
-def generate() -> dict[str, str]:
-    """The text of every marked block (name -> fenced block), from a child process whose
-    standard output is a pipe (so rich draws the tables as on a pipe)."""
+def generate(slow: bool = False) -> dict[str, str]:
+    """The text of every marked block (name -> fenced block; the slow ones only if
+    ``slow``), from a child process whose standard output is a pipe (so rich draws the
+    tables as on a pipe)."""
     env = {k: v for k, v in os.environ.items()
            if k not in ("FORCE_COLOR", "COLUMNS", "TTY_COMPATIBLE", "TTY_INTERACTIVE")}
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
     env.setdefault("ESSIZE_WORKERS", "1")
-    res = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--emit"],
+    res = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--emit",
+                          *(["--slow"] if slow else [])],
                          capture_output=True, text=True, cwd=ROOT, env=env, check=False)
     if res.returncode != 0:
         raise RuntimeError(f"docs/readme_figures.py --emit failed:\n{res.stdout}{res.stderr}")
@@ -181,18 +198,18 @@ def marked_blocks(text: str) -> dict[str, str]:
 
 
 def rewrite(text: str, blocks: dict[str, str]) -> str:
-    """``text`` with every marked block replaced by ``blocks[name]``."""
+    """``text`` with every marked block in ``blocks`` replaced by ``blocks[name]``."""
     def one(m: re.Match) -> str:
-        return m.group(1) + blocks[m.group("name")] + m.group(4)
+        return m.group(1) + blocks.get(m.group("name"), m.group("body")) + m.group(4)
     return MARK.sub(one, text)
 
 
 def main(argv: list[str]) -> int:
-    if argv == ["--emit"]:
-        json.dump(_run_all(), sys.stdout)
+    if argv and argv[0] == "--emit":
+        json.dump(_run_all(slow="--slow" in argv), sys.stdout)
         return 0
-    check = argv == ["--check"]
-    if argv and not check:
+    check, slow = "--check" in argv, "--slow" in argv
+    if set(argv) - {"--check", "--slow"}:
         print(__doc__)
         return 2
     text = README.read_text(encoding="utf-8")
@@ -202,8 +219,8 @@ def main(argv: list[str]) -> int:
     if unknown:
         print(f"README.md has markers this script does not know: {unknown}", file=sys.stderr)
         return 1
-    blocks = generate()
-    differ = sorted(n for n in have if have[n] != blocks[n])
+    blocks = generate(slow)
+    differ = sorted(n for n in blocks if n in have and have[n] != blocks[n])
     if check:
         for name in missing:
             print(f"README.md has no block {name}", file=sys.stderr)
@@ -212,7 +229,8 @@ def main(argv: list[str]) -> int:
         return 1 if differ or missing else 0
     README.write_text(rewrite(text, blocks), encoding="utf-8")
     print(f"README.md: {len(differ)} of {len(have)} blocks rewritten" + (
-        f"; no markers for {missing}" if missing else ""))
+        f"; no markers for {missing}" if missing else "") + (
+        "" if slow else "; slow blocks left as they were (--slow runs them)"))
     return 0
 
 

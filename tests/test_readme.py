@@ -29,7 +29,8 @@ tested in tests/test_workflow.py).
 
 Figures. The outputs README.md quotes between ``<!-- figures:NAME -->`` markers equal what
 ``docs/readme_figures.py`` generates from the current code (``python
-docs/readme_figures.py`` rewrites them).
+docs/readme_figures.py`` rewrites them), all but its slow blocks (the example's sizing
+with the network in the loop, minutes: ``python docs/readme_figures.py --check --slow``).
 """
 
 from __future__ import annotations
@@ -224,8 +225,9 @@ def test_the_quoted_outputs_are_what_the_code_prints() -> None:
     figures = _figures()
     have = figures.marked_blocks(TEXT)
     assert sorted(have) == sorted(figures.BLOCKS)
-    made = figures.generate()
-    differ = [name for name in have if have[name] != made[name]]
+    made = figures.generate()           # all but the slow ones (the example's sizing)
+    assert sorted(made) == sorted(n for n, b in figures.BLOCKS.items() if not b.slow)
+    differ = [name for name in made if have[name] != made[name]]
     assert differ == [], ("README.md blocks differ from the current output (python "
                           "docs/readme_figures.py rewrites them): "
                           + "; ".join(f"{n}:\n{made[n]}" for n in differ))
@@ -237,3 +239,6 @@ def test_the_figures_excerpt_keeps_what_it_is_told() -> None:
            "Title two\n┏━━━┓\n┃ c ┃\n┡━━━┩\n│ 5 │\n└───┘\nfooter\n")
     sections = (figures.Section(r"^Title one", (r"│ 3 ",), 1),)
     assert figures.excerpt(out, sections) == "Title one\n┃ a ┃ ... ┃\n...\n│ 3 │ ... │\n..."
+    tail = figures.Section(r"^footer", exclude=(r"^timing",))
+    assert figures.excerpt(out + "more footer\ntiming 1.2 s\n", (tail,)) == (
+        "...\nfooter\nmore footer\n...")
