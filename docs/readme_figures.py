@@ -95,9 +95,13 @@ BLOCKS: dict[str, Block] = {
     "size-example": Block("essize size configs/example-metro.yaml", (
         Section(r"^Alternatives \(best"),
         Section(r"^Sizes per alternative and site", (r"^│ reversible ",)),
+        # the verification's rows as the table had them (a quantity per row) and as the
+        # table of issue #12 has them (Quantity, Unit, Predicted, Simulated, Difference)
         Section(r"^Verification in the network", (r"predicted by the optimisation",
-                                                  r"simulated: fall in substation energy")),
-        Section(r"^difference simulated vs predicted", exclude=(r"^solver ",))), slow=True),
+                                                  r"simulated: fall in substation energy",
+                                                  r"^│ Recovered \(fall", r"^│ Net benefit ")),
+        Section(r"^difference simulated vs predicted", exclude=(r"^solver ",)),
+        Section(r"^Sized with the network in the loop", exclude=(r"^solver ",))), slow=True),
     "bad-input": Block("essize regen --set train.mass_t=-1 --set train.mass_tt=3",
                        subs=(ROOT_SUB, (r"expected one of: .*", "expected one of: ...")),
                        exit_code=2),
