@@ -515,10 +515,13 @@ def test_options_with_values_keep_their_placeholder() -> None:
     assert "KEY=VALUE" in _help_line("run", "--set")
 
 
-def test_shell_completion_is_available() -> None:
+def test_shell_completion_is_available(monkeypatch: pytest.MonkeyPatch) -> None:
     text = run("--help").stdout
     assert "--install-completion" in text
     assert "--show-completion" in text
+    # the shell named, not detected: typer otherwise detects it from the process tree
+    # (shellingham), which a CI job or a detached process may not have
+    monkeypatch.setenv("_TYPER_COMPLETE_TEST_DISABLE_SHELL_DETECTION", "1")
     result = run("--show-completion", "bash")
     assert result.exit_code == 0, result.output
     assert "_ESSIZE_COMPLETE" in result.stdout or "complete" in result.stdout

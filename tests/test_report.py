@@ -356,11 +356,11 @@ def test_report_md_order_and_tables(small_run, small_report: Path) -> None:
             assert _headers_ok(heads) == [], heads
     # the key plots: the first three of essize.plots.report_plots, the rest after the
     # details; each plot once
-    images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
+    images = re.findall(r"!\[.*?\]\(([^()\s]+\.png)\)", md)   # alt text may hold [units]
     key = md.split("## Key plots", 1)[1].split("\n## ", 1)[0]
     more = md.split("## More plots", 1)[1].split("\n## ", 1)[0]
-    assert re.findall(r"\]\(([^)]+)\)", key) == images[:3]
-    assert re.findall(r"\]\(([^)]+)\)", more) == images[3:]
+    assert re.findall(r"\]\(([^()\s]+\.png)\)", key) == images[:3]
+    assert re.findall(r"\]\(([^()\s]+\.png)\)", more) == images[3:]
     assert sorted(images) == sorted(p.name for p in small_report.glob("*.png"))
 
 
