@@ -84,10 +84,10 @@ BLOCKS: dict[str, Block] = {
         Section(r"^Interstations, am-peak", ()),
         Section(r"^Stations, am-peak", (r"^│ Mill Lane ",)))),
     "profile-example": Block("essize profile configs/example-metro.yaml", (
-        Section(r"^Network per period", (r"^│ weekday +│[^│]*│ early ",
-                                         r"^│ weekday +│[^│]*│ am-peak ",
-                                         r"^│ SS5 outage +│[^│]*│ am-peak ")),
-        Section(r"^Energy balance over an average service day", None, 7))),
+        Section(r"^Network per period \(per hour of service\): scenario weekday$"),
+        Section(r"^Network per period \(per hour of service\): scenario SS5 outage$",
+                (r"^│ curtailed traction ", r"^│ lowest train voltage ")),
+        Section(r"^Energy balance over an average service day"))),
     "profile-paper": Block("essize profile configs/paper-case.yaml", (
         Section(r"^warning: supply\.regen_max_voltage_v"),
         Section(r"^Network over the single run")),

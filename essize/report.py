@@ -155,6 +155,24 @@ def _rows(table: Table, frame: pd.DataFrame, columns: dict[str, str]) -> Table:
     return table
 
 
+def _transposed(table: Table, frame: pd.DataFrame, columns: dict[str, str]) -> Table:
+    """``frame``'s quantities ``columns`` (key -> label with unit) as rows, one column per
+    period (its ``period`` column), each row formatted by its key
+    (:func:`essize.fmt.column`)."""
+    periods = [str(p) for p in frame["period"]]
+    rows = {key: fmt.column(frame[key].tolist(), key) for key in columns}
+    table.min_width = len(str(table.title or ""))      # the title on one line
+    _column(table, "quantity", False, list(columns.values()))
+    for p, k in zip(periods, range(len(periods)), strict=True):
+        _column(table, p, True, [rows[key][k] for key in columns])
+    for key, label in columns.items():
+        table.add_row(Text(label), *rows[key])   # plain text: "[kWh/h]" is no markup
+    if any(fmt.MISSING in cells for cells in rows.values()):
+        table.caption = f"{fmt.MISSING}: no value (no train in service, or no rating given)"
+        table.caption_justify = "left"
+    return table
+
+
 def _residual(x: float) -> str:
     """A relative residual of a balance: below the noise threshold as "< 1e-09"."""
     return f"< {fmt.NOISE_REL:g}" if abs(x) < fmt.NOISE_REL else f"{x:.1e}"
@@ -216,19 +234,29 @@ def profile_tables(result: ProfileResult) -> list[Table]:
         unit = "kWh"
     title = ("Network over the single run (energies in kWh over the run)"
              if result.single_run else "Network per period (per hour of service)")
-    periods = _rows(Table(title=title, title_justify="left"), frame, {
-        **({"scenario": "scenario", "days_per_year": "days [d/yr]"} if several else {}),
-        "period": "period", "substations_ac_kwh_per_h": f"substations AC [{unit}]",
+    columns = {
+        "substations_ac_kwh_per_h": f"substations, AC side [{unit}]",
         "regenerated_kwh_per_h": f"regenerated [{unit}]",
-        "resistor_kwh_per_h": f"burnt [{unit}]", "burnt_share_pct": "burnt [%]",
+        "resistor_kwh_per_h": f"burnt in resistors [{unit}]",
+        "burnt_share_pct": "burnt share of regenerated [%]",
         "losses_kwh_per_h": f"conductor losses [{unit}]",
-        "curtailed_pct": "curtailed [% of traction]",
+        "curtailed_pct": "curtailed traction [% of traction]",
         # the highest substation load: against the ratings where there are, else in kW
         **({"max_substation_load_pct": "peak substation load [% of rating]",
-            "max_substation_1min_load_pct": "1-min mean [% of rating]"}
+            "max_substation_1min_load_pct": "peak 1-min substation load [% of rating]"}
            if frame["max_substation_load_pct"].notna().any()
            else {"max_substation_kw": "peak substation load [kW]"}),
-        "min_train_voltage_v": "min train [V]", "max_train_voltage_v": "max train [V]"})
+        "min_train_voltage_v": "lowest train voltage [V]",
+        "max_train_voltage_v": "highest train voltage [V]"}
+    if several:
+        columns = {"days_per_year": "days a year [d/yr]", **columns}
+    # transposed, one table per scenario (quantities down, periods across): as wide as the
+    # periods, not as the quantities, so it fits a terminal
+    tables: list[Table] = []
+    groups = frame.groupby("scenario", sort=False) if several else [(None, frame)]
+    for scenario, part in groups:
+        head = title if scenario is None else f"{title}: scenario {scenario}"
+        tables.append(_transposed(Table(title=head, title_justify="left"), part, columns))
     summ = result.site_summary()
     wide = summ.pivot_table(index="site", columns="period", values="surplus_kwh_per_h",
                             sort=False)
@@ -253,20 +281,23 @@ def profile_tables(result: ProfileResult) -> list[Table]:
     eb = result.energy_balance()
     over = ("the run" if result.single_run else
             f"{'an average' if several else 'the'} service day")
-    balance = Table(title=f"Energy balance over {over} (burnt share "
-                    f"{result.burnt_share_pct():.2f} % of regenerated)", title_justify="left")
+    head = (f"Energy balance over {over} (burnt share {result.burnt_share_pct():.2f} % of "
+            f"regenerated)")
+    balance = Table(title=head, title_justify="left", min_width=len(head))  # title unwrapped
     keys = ("substations_ac_kwh", "returned_ac_kwh", "substation_losses_kwh",
             "substations_kwh", "trains_net_kwh", "losses_kwh", "resistor_kwh",
             "ess_charge_kwh", "ess_discharge_kwh")
     cells = [fmt.number(eb[k], k) for k in keys] + [
         _residual(eb["residual_relative"]), _residual(eb["residual_ac_relative"])]
-    for col, cell in zip(("AC side [kWh]", "returned AC [kWh]", "substation losses [kWh]",
-                          "DC side [kWh]", "trains net [kWh]", "conductor losses [kWh]",
-                          "resistor [kWh]", "ESS charge [kWh]", "ESS discharge [kWh]",
-                          "residual DC [-]", "residual AC [-]"), cells, strict=True):
-        _column(balance, col, True, [cell])
-    balance.add_row(*cells)
-    tables = [periods, sites, balance]
+    terms = ("substations, AC side [kWh]", "returned to AC [kWh]", "substation losses [kWh]",
+             "substations, DC side [kWh]", "trains, net [kWh]", "conductor losses [kWh]",
+             "burnt in resistors [kWh]", "ESS charge [kWh]", "ESS discharge [kWh]",
+             "residual, DC side [-]", "residual, AC side [-]")
+    _column(balance, "term", False, list(terms))
+    _column(balance, "value", True, cells)
+    for term, cell in zip(terms, cells, strict=True):
+        balance.add_row(Text(term), cell)
+    tables += [sites, balance]
     outages = [r for r in result.scenarios.itertuples() if r.out_of_service]
     if outages:
         out = Table(title="Outage scenarios (substations out of service)",
