@@ -570,7 +570,11 @@ def sweep_cli(
         failed = len(frame) - ok
 
         def tables() -> list:
+            import pandas as pd
             from rich.table import Table
+            from rich.text import Text
+
+            from essize import fmt
 
             t = Table(title=f"Sweep: {len(frame)} variants, {ok} ok, {len(frame) - ok} "
                       "failed", title_justify="left")
@@ -578,11 +582,16 @@ def sweep_cli(
                      or c in variants[0] or c in {"regenerated_mwh_per_year",
                                                   "burnt_mwh_per_year", "best",
                                                   "both_net_benefit_eur_per_year"}]
+            cells = {}
             for c in shown:
-                t.add_column(c)
-            for row in frame[shown].itertuples(index=False):
-                t.add_row(*("" if isinstance(v, float) and v != v else f"{v:,.4g}"
-                            if isinstance(v, float) else str(v) for v in row))
+                numeric = pd.api.types.is_numeric_dtype(frame[c])
+                cells[c] = (fmt.column(frame[c].tolist(), c.rsplit(".", 1)[-1]) if numeric
+                            else [fmt.MISSING if fmt.is_missing(v) else str(v)
+                                  for v in frame[c]])
+                t.add_column(Text(c if c in variants[0] else fmt.label(c)),
+                             justify="right" if numeric else "left", overflow="fold")
+            for i in range(len(frame)):
+                t.add_row(*(Text(cells[c][i]) for c in shown))
             return [t]
 
         _emit({"variants": _clean(frame.to_dict(orient="records")), "failed": failed},

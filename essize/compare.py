@@ -66,24 +66,31 @@ def deltas(frame: pd.DataFrame) -> pd.DataFrame:
 
 
 def compare_table(frame: pd.DataFrame) -> Table:
+    """The headline figures, one column per study: each value formatted by its key
+    (:func:`essize.fmt.number`), the studies after the first with their delta to it."""
+    from rich.text import Text
+
+    from essize import fmt
+
     cols = [c for c in HEADLINE if c in frame.columns]
     d = deltas(frame)
     t = Table(title=f"Comparison (deltas to {frame.index[0]})", title_justify="left")
     t.add_column("quantity")
     for label in frame.index:
-        t.add_column(str(label), justify="right")
+        t.add_column(Text(str(label)), justify="right", overflow="fold")
     for c in cols:
         cells = []
         for i, label in enumerate(frame.index):
             v = frame.loc[label, c]
             if isinstance(v, int | float) and c in d.columns:
-                text = f"{v:,.1f}" if abs(v) >= 100 else f"{v:.3g}"
+                text = fmt.number(v, c)
                 if i:
-                    text += f" ({d.loc[label, c]:+,.3g})"
+                    dv = d.loc[label, c]
+                    text += f" ({'+' if dv > 0 else ''}{fmt.number(dv, c)})"
             else:
-                text = str(v)
+                text = fmt.MISSING if fmt.is_missing(v) else str(v)
             cells.append(text)
-        t.add_row(c, *cells)
+        t.add_row(Text(fmt.label(c)), *cells)
     return t
 
 

@@ -97,26 +97,38 @@ def sensitivity(base: Study, ranges: dict[str, tuple[Any, Any]], *, solver: str 
 
 
 def sensitivity_table(result: SensitivityResult) -> list[Table]:
-    t = Table(title=f"One-at-a-time sensitivity, ranked by the swing of {OUTPUTS[0]}",
-              title_justify="left")
-    t.add_column("key")
+    """The base case, and the outputs at each input's low and high value, ranked; each
+    figure formatted by its key (:func:`essize.fmt.number`)."""
+    from rich.text import Text
+
+    from essize import fmt
+
+    t = Table(title=f"One-at-a-time sensitivity, ranked by the swing of "
+              f"{fmt.label(OUTPUTS[0])}", title_justify="left")
+    t.add_column("input")
     t.add_column("low : high", justify="right")
     for out in OUTPUTS:
-        t.add_column(f"{out} low / high", justify="right")
+        t.add_column(Text(f"{fmt.label(out)} low / high"), justify="right", overflow="fold")
     for row in result.ranked().to_dict(orient="records"):
-        t.add_row(row["key"], f"{row['low']} : {row['high']}",
-                  *(f"{_num(row[f'{o}_low'])} / {_num(row[f'{o}_high'])}" for o in OUTPUTS))
+        key = str(row["key"])
+        leaf = key.rsplit(".", 1)[-1]
+        t.add_row(key, f"{_num(row['low'], leaf)} : {_num(row['high'], leaf)}",
+                  *(f"{_num(row[f'{o}_low'], o)} / {_num(row[f'{o}_high'], o)}"
+                    for o in OUTPUTS))
     base = Table(title="Base case", title_justify="left")
     base.add_column("quantity")
     base.add_column("value", justify="right")
     for k, v in result.base.items():
-        base.add_row(k, _num(v))
+        base.add_row(Text(fmt.label(k)), _num(v, k))
     return [base, t]
 
 
-def _num(v: Any) -> str:
-    if isinstance(v, int | float):
-        return f"{v:,.1f}" if abs(v) >= 100 else f"{v:.3g}"
+def _num(v: Any, key: str | None = None) -> str:
+    """A figure for people (:func:`essize.fmt.number`, by its key); text as it is."""
+    from essize import fmt
+
+    if isinstance(v, int | float) or v is None:
+        return fmt.number(v, key)
     return str(v)
 
 

@@ -5,11 +5,13 @@ three-station study of tests/test_sizing.py (one ESS site, about 2 s a run)."""
 
 from __future__ import annotations
 
+import io
 import math
 import re
 from html.parser import HTMLParser
 from pathlib import Path
 
+import pandas as pd
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -390,3 +392,42 @@ def test_terminal_sizing_tables_have_units_and_no_exponents(small_run) -> None:
     for head in ("E [kWh]", "Capital [EUR]", "Payback [yr]"):
         assert head in text
     assert "[kWh/h]" in text                                   # not eaten as rich markup
+
+
+def _rendered(table) -> str:
+    from rich.console import Console
+
+    console = Console(width=150, record=True, file=io.StringIO())
+    console.print(table)
+    return console.export_text()
+
+
+def test_compare_and_sensitivity_tables_format_for_people() -> None:
+    """The comparison and sensitivity tables (hand values): thousands separators, signed
+    deltas, no exponent, labels with units, "-" for a missing figure."""
+    from essize.compare import compare_table
+    from essize.sensitivity import OUTPUTS, SensitivityResult, sensitivity_table
+
+    frame = pd.DataFrame({"regenerated_mwh_per_year": [23012.4, 24662.7],
+                          "burnt_share_pct": [6.3, 5.94], "best": ["none", "ess"],
+                          "both_payback_years": [float("nan"), 12.04]},
+                         index=["base", "2030"])
+    text = _rendered(compare_table(frame))
+    assert "Regenerated [MWh/yr]" in text
+    assert "23,012" in text
+    assert "24,663 (+1,650)" in text
+    assert "6.3" in text
+    assert "5.9 (-0.4)" in text
+    assert "e+" not in text
+    assert "e-" not in text
+    rows = pd.DataFrame([{"key": "train.mass_t", "low": 180.0, "high": 220.0,
+                          **{f"{o}_{side}": 12345.678 for o in OUTPUTS
+                             for side in ("low", "high")},
+                          **{f"{o}_swing": 1.0 for o in OUTPUTS}}])
+    base = {"regenerated_mwh_per_year": 23012.4, "best": "reversible"}
+    text = "\n".join(_rendered(t) for t in sensitivity_table(SensitivityResult(base, rows)))
+    assert "Regenerated [MWh/yr]" in text
+    assert "23,012" in text
+    assert "180 : 220" in text
+    assert "12,346 / 12,346" in text
+    assert "e+" not in text
