@@ -38,10 +38,11 @@ def regen_table(result: RegenResult, name: str) -> Group:
         _column(t, "closed form [kWh]", True)
     for phase in PHASES:
         p = result.phases[phase]
-        row = [phase, f"{p.energy_kwh:.4f}", f"{p.peak_power_kw:.1f}", f"{p.duration_s:.2f}",
-               f"{p.distance_m:.1f}"]
+        # the paper's precision (Table III: 4 decimals of kWh), with thousands separators
+        row = [phase, f"{p.energy_kwh + 0.0:,.4f}", f"{p.peak_power_kw + 0.0:,.1f}",
+               f"{p.duration_s:,.2f}", f"{p.distance_m:,.1f}"]
         if result.closed_form_kwh is not None:
-            row.append(f"{result.closed_form_kwh[phase]:.4f}")
+            row.append(f"{result.closed_form_kwh[phase] + 0.0:,.4f}")
         t.add_row(*row)
     return Group(t, Text(_regen_caption(result)))
 

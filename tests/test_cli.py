@@ -61,7 +61,7 @@ def test_regen_default_study() -> None:
         assert phase in out
     assert "physical convention" in out
     assert "35.68 %" in out
-    assert "-6161.1" in out
+    assert "-6,161.1" in out
     assert result.stderr == ""
 
 
