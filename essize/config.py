@@ -1187,6 +1187,7 @@ class StudyLoader(yaml.SafeLoader):
         self._expanded = 0
         self._path: list[str] = []
         self.aliases = 0
+        self.alias_lines: dict[tuple[str, ...], int] = {}   # key path of an alias -> its line
 
     def _limit(self, problem: str, mark: Any) -> YamlLimitError:
         path = tuple(self._path[:4]) + (("...",) if len(self._path) > 4 else ())
@@ -1209,6 +1210,7 @@ class StudyLoader(yaml.SafeLoader):
         node = super().compose_node(parent, index)
         if isinstance(event, yaml.AliasEvent):
             self.aliases += 1
+            self.alias_lines[tuple(self._path)] = event.start_mark.line + 1
             cost = self._cost.get(id(node))
             if cost is None:
                 raise self._limit(f"the alias *{event.anchor} refers to its own anchor "
@@ -1333,6 +1335,7 @@ def _load(text: str, base: tuple[str, ...] = (), max_depth: int = MAX_YAML_DEPTH
         lines: dict[tuple[str, ...], int] = {}
         problems: list[Problem] = []
         _scan(loader, node, base, lines, problems, set())
+        lines.update(loader.alias_lines)
         if problems:
             return None, lines, problems
         try:
@@ -1396,11 +1399,16 @@ def read_user_text(path: str | Path, option: str = "", *, encoding: str = "utf-8
                                    f"cannot read the file ({exc.strerror})")]) from None
     with os.fdopen(fd, "rb") as handle:
         try:
-            mode = os.fstat(handle.fileno()).st_mode
-            if not stat.S_ISREG(mode):
+            info = os.fstat(handle.fileno())
+            if not stat.S_ISREG(info.st_mode):
                 raise ConfigError([Problem(option, str(path), "cannot read the file: it is "
-                                           f"{_file_kind(mode)}, not a regular file")])
-            raw = handle.read(max_bytes + 1)
+                                           f"{_file_kind(info.st_mode)}, not a regular file")])
+            raw = handle.read(min(info.st_size, max_bytes) + 1)
+            while len(raw) <= max_bytes:                # a file that grew since fstat
+                more = handle.read(1 << 16)
+                if not more:
+                    break
+                raw += more
         except OSError as exc:
             raise ConfigError([Problem(option, str(path),
                                        f"cannot read the file ({exc.strerror})")]) from None
@@ -1513,7 +1521,7 @@ def set_path(data: dict, path: tuple[str, ...], value: Any,
         if isinstance(node, list):           # a list entry by its index: periods.0.name
             if not _index_ok(part, node):
                 return Problem(_shown(".".join(path[: i + 1])), _shown(part),
-                               f"an index below {len(node)}", source=source)
+                               _index_expected(node), source=source)
             child = node[int(part)]
         else:
             child = node.get(part)
@@ -1524,6 +1532,13 @@ def set_path(data: dict, path: tuple[str, ...], value: Any,
                            "a mapping, so that sub-keys can be set", source=source)
         node = child
     return _set_last(node, path, value, source)
+
+
+def _index_expected(node: list) -> str:
+    """What a list index into ``node`` must be."""
+    if not node:
+        return "an index into a list, but the list is empty"
+    return f"a list index from 0 to {len(node) - 1}, in digits 0-9"
 
 
 def _index_ok(part: str, node: list) -> bool:
@@ -1538,7 +1553,7 @@ def _set_last(node: Any, path: tuple[str, ...], value: Any, source: str) -> Prob
         value = value.item()  # numpy scalar -> Python number
     if isinstance(node, list):
         if not _index_ok(last, node):
-            return Problem(_shown(".".join(path)), _shown(last), f"an index below {len(node)}",
+            return Problem(_shown(".".join(path)), _shown(last), _index_expected(node),
                            source=source)
         node[int(last)] = value
         return None

@@ -1,0 +1,305 @@
+"""Issue #13, item 3 (YAML read safely): regression tests named after the defects.
+
+D2 deep nesting, D3 huge integers, D4 alias bombs, D7 unicode digits in list indices,
+D13 YAML 1.2 number forms and non-finite numbers, and a FIFO / device / directory given
+as the study. Each bad input is a ConfigError naming the key (exit 2 on the command line,
+no traceback); the limits hold before a tree is built (checked by memory, not by time).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+import tracemalloc
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from essize.cli import app
+from essize.config import (
+    MAX_INT_DIGITS,
+    MAX_YAML_DEPTH,
+    MAX_YAML_NODES,
+    apply_overrides,
+    check_regular_file,
+    load_study,
+    load_yaml_text,
+    parse_hhmm,
+    parse_override,
+    parse_yaml_value,
+    read_user_text,
+)
+from essize.errors import ConfigError
+from tests.helpers import BASE, PAPER, assert_usage_error, edited, line_of, write
+
+ROOT = Path(__file__).resolve().parent.parent
+runner = CliRunner()
+
+
+def yaml_error(text: str) -> ConfigError:
+    with pytest.raises(ConfigError) as info:
+        load_yaml_text(text, "s.yaml")
+    return info.value
+
+
+def bomb(levels: int) -> str:
+    """The issue's alias bomb: level k is a list of ten aliases of level k-1."""
+    lines = ["a0: &a0 [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]"]
+    lines += [f"a{k}: &a{k} [" + ", ".join([f"*a{k - 1}"] * 10) + "]"
+              for k in range(1, levels + 1)]
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------------------
+# D2 deep nesting
+
+
+def test_d2_deep_nesting_is_a_keyed_error(tmp_path: Path) -> None:
+    study = write(tmp_path, edited("  cars: 10\n", "  cars: " + "[" * 500 + "]" * 500 + "\n"))
+    with pytest.raises(ConfigError) as info:
+        load_study(study)
+    (problem,) = info.value.problems
+    assert problem.path == "train.cars.0.0...."
+    assert problem.line == line_of(BASE, "  cars: 10")
+    assert f"deeper than {MAX_YAML_DEPTH} levels" in problem.expected
+    assert_usage_error(runner.invoke(app, ["validate", str(study)]), "train.cars",
+                       "deeper than 64 levels", f"line {problem.line}")
+
+
+def test_d2_nesting_at_the_limit_is_read() -> None:
+    # the root mapping is level 1, its key's value level 2: 62 lists more make 64 levels
+    data, _ = load_yaml_text("a: " + "[" * 62 + "1" + "]" * 62, "s.yaml")
+    inner = data["a"]
+    for _ in range(61):
+        inner = inner[0]
+    assert inner == [1]
+    problem = yaml_error("a: " + "[" * 63 + "1" + "]" * 63).problems[0]
+    assert "deeper than 64 levels" in problem.expected
+
+
+def test_d2_deep_nesting_after_alias_expansion() -> None:
+    text = "a: &a " + "[" * 40 + "]" * 40 + "\nb: " + "[" * 30 + "*a" + "]" * 30 + "\n"
+    (problem,) = yaml_error(text).problems
+    assert "once the alias *a is expanded" in problem.expected
+    assert problem.line == 2
+
+
+def test_d2_deep_set_value_and_key() -> None:
+    with pytest.raises(ConfigError) as info:
+        parse_override("train.cars=" + "[" * 500 + "]" * 500)
+    assert info.value.problems[0].path == "train.cars.0.0...."
+    assert info.value.problems[0].source == "--set"
+    with pytest.raises(ConfigError) as info:
+        parse_override(".".join(["a"] * 500) + "=1")
+    assert "a key of at most 64 parts" in info.value.problems[0].expected
+
+
+# --------------------------------------------------------------------------------------
+# D4 alias bomb
+
+
+@pytest.mark.parametrize("levels", [7, 9])
+def test_d4_alias_bomb_rejected_fast_and_small(tmp_path: Path, levels: int) -> None:
+    study = write(tmp_path, BASE + bomb(levels))
+    tracemalloc.start()
+    try:
+        with pytest.raises(ConfigError) as info:
+            load_study(study)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    (problem,) = info.value.problems
+    assert f"more than {MAX_YAML_NODES:,} nodes" in problem.expected
+    # the study and levels 0-3 make about 12,500 nodes and each alias in level 4 adds
+    # 11,111 (level 3's expanded size): the eighth (a4.7) passes 100,000
+    assert problem.path == "a4.7"
+    assert problem.line == BASE.count("\n") + 5
+    assert peak < 5 * 2**20, f"{peak:,} bytes"   # GBs before the fix
+
+
+def test_d4_alias_bomb_on_the_command_line(tmp_path: Path) -> None:
+    study = write(tmp_path, BASE + bomb(8))
+    assert_usage_error(runner.invoke(app, ["validate", str(study)]), "a4.7",
+                       "100,000 nodes", "MAX_YAML_NODES")
+    levels = ["&x0 [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]"]
+    levels += [f"&x{k} [" + ", ".join([f"*x{k - 1}"] * 10) + "]" for k in range(1, 8)]
+    value = "[" + ", ".join(levels) + "]"
+    with pytest.raises(ConfigError) as info:
+        parse_override("train.cars=" + value)
+    assert "100,000 nodes" in info.value.problems[0].expected
+
+
+def test_d4_recursive_alias_refused() -> None:
+    (problem,) = yaml_error("a: &x [1, *x]\n").problems
+    assert problem.path == "a.1"
+    assert "refers to its own anchor" in problem.expected
+
+
+def test_d4_aliases_within_the_bound_are_read_and_unshared() -> None:
+    data, lines = load_yaml_text("a: &s {name: A, km: 0}\nb: [*s, *s]\n", "s.yaml")
+    assert data == {"a": {"name": "A", "km": 0},
+                    "b": [{"name": "A", "km": 0}, {"name": "A", "km": 0}]}
+    changed, _ = apply_overrides(data, ["b.1.name=B"])   # one place, not every alias
+    assert [s["name"] for s in changed["b"]] == ["A", "B"]
+    assert changed["a"]["name"] == "A"
+    assert lines[("a", "name")] == 1
+    assert lines[("b", "1")] == 2
+
+
+# --------------------------------------------------------------------------------------
+# D3 huge integers
+
+
+def test_d3_huge_integer(tmp_path: Path) -> None:
+    study = write(tmp_path, edited("  mass_t: 380\n", "  mass_t: " + "9" * 5000 + "\n"))
+    with pytest.raises(ConfigError) as info:
+        load_study(study)
+    (problem,) = info.value.problems
+    assert problem.path == "train.mass_t"
+    assert problem.line == line_of(BASE, "mass_t:")
+    assert problem.expected.startswith(f"expected a number of at most {MAX_INT_DIGITS} digits")
+    assert "5,000" in problem.expected
+    assert_usage_error(runner.invoke(app, ["validate", str(study)]), "train.mass_t",
+                       "at most 30 digits")
+    result = runner.invoke(app, ["validate", str(PAPER), "--set", "train.mass_t=" + "9" * 5000])
+    assert_usage_error(result, "train.mass_t", "(--set)", "at most 30 digits")
+
+
+def test_d3_integer_limit_counts_digits_only() -> None:
+    assert parse_yaml_value("-" + "1" * MAX_INT_DIGITS, "k") == -int("1" * MAX_INT_DIGITS)
+    assert parse_yaml_value("1_000_000", "k") == 1_000_000
+    with pytest.raises(ConfigError) as info:
+        parse_yaml_value("1" * (MAX_INT_DIGITS + 1), "k")
+    assert "at most 30 digits" in info.value.problems[0].expected
+    problem = yaml_error("a:\n  ? " + "9" * 5000 + "\n  : 1\n").problems[0]    # as a key, too
+    assert "at most 30 digits" in problem.expected
+    problem = yaml_error("a: 2026-13-45\n").problems[0]               # a date that is none
+    assert problem.path == "a"
+    assert problem.expected == "cannot read the value (month must be in 1..12)"
+
+
+# --------------------------------------------------------------------------------------
+# D13 YAML 1.2 number forms
+
+
+def test_d13_yaml12_floats(tmp_path: Path) -> None:
+    data, _ = load_yaml_text("x: [1e3, 1e-9, -2.5E+4, 1.0e3, 2E2, .5e1, 1.5, 12, 1_000, "
+                             "'1e3', 1e, e3]\n", "s.yaml")
+    assert data["x"] == [1000.0, 1e-9, -25000.0, 1000.0, 200.0, 5.0, 1.5, 12, 1000,
+                         "1e3", "1e", "e3"]
+    assert [type(v) for v in data["x"][:6]] == [float] * 6
+    study = load_study(write(tmp_path, edited("  mass_t: 380\n", "  mass_t: 3.9e2\n")),
+                       ["train.gear_ratio=6e0"])
+    assert study.train.mass_t == 390.0
+    assert study.train.gear_ratio == 6.0
+
+
+@pytest.mark.parametrize(("text", "shown"), [("1e999", math.inf), (".inf", math.inf),
+                                             ("-.inf", -math.inf), ("nan", "nan"),
+                                             ("NaN", "NaN")])
+def test_d13_non_finite_numbers_rejected_with_reason(tmp_path: Path, text: str,
+                                                     shown: object) -> None:
+    study = write(tmp_path, edited("  mass_t: 380\n", f"  mass_t: {text}\n"))
+    with pytest.raises(ConfigError) as info:
+        load_study(study)
+    (problem,) = info.value.problems
+    assert problem.path == "train.mass_t"
+    assert problem.value == shown
+    assert problem.line == line_of(BASE, "mass_t:")
+    assert problem.expected.startswith("not a finite number")
+    result = runner.invoke(app, ["validate", str(PAPER), "--set", f"train.mass_t={text}"])
+    assert_usage_error(result, "train.mass_t", "(--set)", "not a finite number")
+
+
+def test_d13_nan_as_a_name_stays_text(tmp_path: Path) -> None:
+    study = load_study(PAPER, ["name=nan"])
+    assert study.name == "nan"
+
+
+# --------------------------------------------------------------------------------------
+# D7 unicode digits
+
+
+@pytest.mark.parametrize("index", ["²", "٣", "1²", "-1", "9" * 5000])
+def test_d7_unicode_digit_index(index: str) -> None:
+    data = {"line": {"stations": [{"name": "A"}, {"name": "B"}]}}
+    with pytest.raises(ConfigError) as info:
+        apply_overrides(data, [f"line.stations.{index}.name=X"])
+    (problem,) = info.value.problems
+    assert problem.expected == "a list index from 0 to 1, in digits 0-9"
+    assert problem.source == "--set"
+    assert len(str(problem)) < 200
+
+
+def test_d7_unicode_digit_index_on_the_command_line() -> None:
+    example = ROOT / "configs" / "example-metro.yaml"
+    result = runner.invoke(app, ["validate", str(example), "--set", "line.stations.².name=X"])
+    assert_usage_error(result, "line.stations.²", "(--set)", "a list index from 0 to")
+    data = {"line": {"stations": [{"name": "A"}, {"name": "B"}]}}
+    changed, _ = apply_overrides(data, ["line.stations.1.name=X"])
+    assert changed["line"]["stations"][1] == {"name": "X"}
+
+
+def test_d7_unicode_digits_in_a_clock_time() -> None:
+    with pytest.raises(ValueError, match="expected a clock time 'HH:MM', got '0²:30'"):
+        parse_hhmm("0²:30")
+    with pytest.raises(ValueError, match="expected a clock time 'HH:MM'"):
+        parse_hhmm("9" * 5000 + ":00")
+    assert parse_hhmm("07:30") == 27000.0
+
+
+# --------------------------------------------------------------------------------------
+# a FIFO, device or directory as the study
+
+
+def test_fifo_study_refused(tmp_path: Path) -> None:
+    fifo = tmp_path / "study.yaml"
+    os.mkfifo(fifo)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    # in a subprocess with a timeout: a regression fails instead of hanging the suite
+    done = subprocess.run([sys.executable, "-c", "from essize.cli import app; app()",
+                           "validate", str(fifo)], capture_output=True, text=True,
+                          timeout=20, env=env, cwd=tmp_path, check=False)
+    assert done.returncode == 2, done.stderr
+    assert "Traceback" not in done.stderr
+    assert str(fifo) in done.stderr
+    assert "it is a FIFO (named pipe), not a regular file" in done.stderr
+    assert done.stdout == ""
+
+
+@pytest.mark.parametrize(("path", "kind"), [("/dev/null", "a character device"),
+                                            (None, "a directory")])
+def test_device_and_directory_refused(tmp_path: Path, path: str | None, kind: str) -> None:
+    target = Path(path) if path else tmp_path
+    if not target.exists():
+        pytest.skip(f"{target} does not exist here")
+    for call in (lambda: load_study(target), lambda: check_regular_file(target, "--grid"),
+                 lambda: read_user_text(target, "--cases")):
+        with pytest.raises(ConfigError) as info:
+            call()
+        (problem,) = info.value.problems
+        assert problem.value == str(target)
+        assert problem.expected == f"cannot read the file: it is {kind}, not a regular file"
+    assert_usage_error(runner.invoke(app, ["validate", str(target)]), str(target), kind)
+
+
+def test_read_user_text(tmp_path: Path) -> None:
+    file = write(tmp_path, "a: 1\n", "g.yaml")
+    assert check_regular_file(file, "--grid") == file
+    assert read_user_text(file, "--grid") == "a: 1\n"
+    with pytest.raises(ConfigError) as info:
+        read_user_text(file, "--grid", max_bytes=4)
+    assert info.value.problems[0].path == "--grid"
+    assert info.value.problems[0].expected.startswith("a file of at most 4 bytes")
+    with pytest.raises(ConfigError) as info:
+        read_user_text(tmp_path / "none.yaml", "--cases")
+    assert info.value.problems[0].expected == "file not found"
+    (tmp_path / "latin.yaml").write_bytes(b"name: caf\xe9\n")
+    with pytest.raises(ConfigError) as info:
+        read_user_text(tmp_path / "latin.yaml")
+    assert "not utf-8 text" in info.value.problems[0].expected
+    with pytest.raises(FileNotFoundError):
+        check_regular_file(tmp_path / "none.yaml")
