@@ -1175,7 +1175,9 @@ class StudyLoader(yaml.SafeLoader):
     :class:`YamlLimitError` at the node that exceeds the limit; the composed tree itself
     never holds an expanded alias, so the check costs memory in proportion to the text.
     Floats in YAML 1.2 form (``1e3``, ``1e-9``, ``-2.5E+4``), which YAML 1.1 reads as
-    text, are read as floats. Subclass and set the class attributes for other limits.
+    text, are read as floats. :func:`load_yaml_text` and :func:`parse_yaml_value` take
+    the limits from the module's constants when called (a notebook or a server may raise
+    them: ``essize.config.MAX_YAML_NODES = 1_000_000``).
     """
 
     max_depth: int = MAX_YAML_DEPTH
@@ -1318,7 +1320,7 @@ def _unshare(value: Any) -> Any:
     return value
 
 
-def _load(text: str, base: tuple[str, ...] = (), max_depth: int = MAX_YAML_DEPTH
+def _load(text: str, base: tuple[str, ...] = ()
           ) -> tuple[Any, dict[tuple[str, ...], int], list[Problem]]:
     """Compose, check and construct one YAML document with :class:`StudyLoader`.
 
@@ -1326,7 +1328,7 @@ def _load(text: str, base: tuple[str, ...] = (), max_depth: int = MAX_YAML_DEPTH
     (duplicate keys, unusable scalars) empty means ``data`` is usable. Raises
     ``yaml.YAMLError`` (and its :class:`YamlLimitError`) for syntax errors and limits."""
     loader = StudyLoader(text)
-    loader.max_depth = max_depth
+    loader.max_depth, loader.max_nodes = MAX_YAML_DEPTH, MAX_YAML_NODES   # as set now
     loader._path = list(base)   # a --set value nests below its key
     try:
         node = loader.get_single_node()
@@ -1380,15 +1382,17 @@ def _file_kind(mode: int) -> str:
 
 
 def read_user_text(path: str | Path, option: str = "", *, encoding: str = "utf-8",
-                   max_bytes: int = MAX_FILE_BYTES) -> str:
+                   max_bytes: int | None = None) -> str:
     """The text of a file the user named, read safely: a FIFO, device or directory is
     refused before it is opened and again after (opened non-blocking, then checked, so a
-    path swapped in between cannot block), a file over ``max_bytes`` is refused.
+    path swapped in between cannot block), a file over ``max_bytes`` (default
+    :data:`MAX_FILE_BYTES`) is refused.
 
     Raises :class:`ConfigError` with ``option`` as key and the path as value: "file not
     found", "cannot read the file (...)".
     """
     path = Path(path)
+    max_bytes = MAX_FILE_BYTES if max_bytes is None else max_bytes
     try:
         check_regular_file(path, option)
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))

@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
+from essize import config
 from essize.cli import app
 from essize.config import (
     MAX_INT_DIGITS,
@@ -130,6 +131,22 @@ def test_d4_alias_bomb_on_the_command_line(tmp_path: Path) -> None:
     with pytest.raises(ConfigError) as info:
         parse_override("train.cars=" + value)
     assert "100,000 nodes" in info.value.problems[0].expected
+
+
+def test_d4_limits_can_be_raised_or_lowered(monkeypatch: pytest.MonkeyPatch) -> None:
+    text = "a: &a [1, 2, 3]\nb: [*a, *a]\n"    # 16 nodes once expanded; 14 after b.1
+    assert load_yaml_text(text, "s.yaml")[0]["b"] == [[1, 2, 3], [1, 2, 3]]
+    monkeypatch.setattr(config, "MAX_YAML_NODES", 13)
+    (problem,) = yaml_error(text).problems
+    assert problem.expected.startswith("YAML expands to more than 13 nodes")
+    assert problem.path == "b.1"
+    monkeypatch.setattr(config, "MAX_YAML_NODES", 16)
+    monkeypatch.setattr(config, "MAX_YAML_DEPTH", 4)   # the mapping, b, b.0, b.0.0
+    assert load_yaml_text(text, "s.yaml")[0]["a"] == [1, 2, 3]
+    with pytest.raises(ConfigError) as info:
+        parse_yaml_value("[[1]]", "b.c")             # the key's two parts count
+    assert info.value.problems[0].expected.startswith("YAML nested deeper than 4 levels")
+    assert parse_yaml_value("[1]", "b.c") == [1]
 
 
 def test_d4_recursive_alias_refused() -> None:
