@@ -1128,20 +1128,20 @@ def scenario_study(study: Study, scenario: Scenario) -> Study:
 MAX_YAML_DEPTH = 64
 """Deepest nesting of mappings and lists a YAML study, plan, preset or ``--set`` value may
 have [levels], aliases expanded (``train: [[[...]]]`` 65 levels deep is refused before
-the tree is built; a study needs 5)."""
+the tree is built; keys count as a level, the bundled studies need 7)."""
 
 MAX_YAML_NODES = 100_000
 """Most YAML nodes (keys, values, list items) a document may expand to once every alias
 (``*name``) is replaced by its anchor's content [-]: a guard against alias bombs
 (``&a1 [*a0, *a0, ...]`` nested a few levels expands to billions). The bundled studies
-have a few hundred."""
+have fewer than 1,000."""
 
 MAX_INT_DIGITS = 30
 """Most digits an integer in a YAML file or a ``--set`` value may have [-] (Python refuses
 to read more than 4,300; no quantity of a study needs more than a few)."""
 
 MAX_FILE_BYTES = 16 * 1024 * 1024
-"""Largest YAML file (study, plan, preset) read [bytes]; the bundled studies are < 20 kB."""
+"""Largest YAML file (study, plan, preset) read [bytes]; the bundled studies are < 10 kB."""
 
 # YAML 1.2 (core schema) floats that YAML 1.1 reads as text: 1e3, 1e-9, -2.5E+4, 1.0e3
 _YAML12_FLOAT = re.compile(
