@@ -1153,6 +1153,8 @@ _NOT_FINITE = ("not a finite number (inf or nan; a number beyond about 1.8e308 i
 _ASCII_INDEX = re.compile(r"[0-9]{1,18}")
 _FLOAT_TAG = "tag:yaml.org,2002:float"
 _INT_TAG = "tag:yaml.org,2002:int"
+_MERGE_TAGS = frozenset({"tag:yaml.org,2002:merge", "tag:yaml.org,2002:value"})
+_SURROGATE = re.compile("[\ud800-\udfff]")
 
 
 class YamlLimitError(yaml.YAMLError):
@@ -1256,21 +1258,29 @@ def _int_digits(text: str) -> int:
 
 def _shown(text: str) -> str:
     """A scalar as shown in a message: long ones shortened, with their length."""
+    text = text.encode("utf-8", "backslashreplace").decode("utf-8")   # lone surrogates
     return text if len(text) <= 40 else f"{text[:20]}...({len(text):,} characters)"
 
 
 def _scalar_problem(loader: StudyLoader, node: yaml.ScalarNode) -> str | None:
-    """Why a scalar cannot be read (too many digits, a bad date), or None.
+    """Why a scalar cannot be read (too many digits, a bad date, a lone surrogate), or None.
 
     Constructs the scalar (cached by the loader for :meth:`construct_document`)."""
     text = str(node.value)
     if node.tag == _INT_TAG and _int_digits(text) > MAX_INT_DIGITS:
         return (f"expected a number of at most {MAX_INT_DIGITS} digits "
                 f"(essize.config.MAX_INT_DIGITS); this one has {_int_digits(text):,}")
+    if node.tag in _MERGE_TAGS:   # ``<<: *base``: the constructor merges it
+        return None
     try:
-        loader.construct_object(node)
+        value = loader.construct_object(node)
     except (ValueError, OverflowError, TypeError) as exc:
         return f"cannot read the value ({exc})"
+    if isinstance(value, str):
+        bad = _SURROGATE.search(value)
+        if bad is not None:
+            return (f"a text that can be written as UTF-8 (it holds the lone surrogate "
+                    f"\\u{ord(bad.group()):04x})")
     return None
 
 

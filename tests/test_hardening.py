@@ -166,6 +166,20 @@ def test_d4_aliases_within_the_bound_are_read_and_unshared() -> None:
     assert lines[("b", "1")] == 2
 
 
+def test_merge_keys_still_read() -> None:
+    data, _ = load_yaml_text("b: &b {x: 1, y: 1}\nc: {<<: *b, y: 2}\n", "s.yaml")
+    assert data["c"] == {"x": 1, "y": 2}
+
+
+def test_lone_surrogate_refused_at_the_key() -> None:
+    (problem,) = yaml_error('name: "a\\ud800"\n').problems
+    assert problem.path == "name"
+    assert problem.expected == ("a text that can be written as UTF-8 (it holds the lone "
+                                "surrogate \\ud800)")
+    (problem,) = yaml_error('a: {"\\udcff": 1}\n').problems
+    assert problem.path == "a.\\udcff"
+
+
 # --------------------------------------------------------------------------------------
 # D3 huge integers
 
