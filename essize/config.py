@@ -1,6 +1,8 @@
 """Study configuration: YAML -> validated, frozen models.
 
-A study is a YAML document (read with ``yaml.safe_load`` semantics only). Every quantity's
+A study is a YAML document, read with ``yaml.safe_load`` semantics plus YAML 1.2 floats
+(``1e3``) and limits on nesting, alias expansion and integer size (:class:`StudyLoader`,
+:data:`MAX_YAML_DEPTH`, :data:`MAX_YAML_NODES`, :data:`MAX_INT_DIGITS`). Every quantity's
 unit is in its key name (``mass_t``, ``v_max_mps``, ``gradient_deg``); inside the code the
 models expose SI values through properties (``Train.mass_kg``, ``Run.gradient_rad``).
 
