@@ -425,8 +425,13 @@ def evaluate_variant(study: Study, variant: Mapping[str, Any], solver: str = "CL
 # reading its file gives, however it was computed (in process, on Dask, resumed)
 
 
+#: Columns that hold text whatever they look like: a hex id such as ``11731e008270`` (or
+#: ``123456789012``) would otherwise be read back as a number (``inf``, ``1.2e11``).
+TEXT_COLUMNS = ("variant_id", "status", "error", "study_hash", "best")
+
+
 def _read_csv(source: Any) -> pd.DataFrame:
-    frame = pd.read_csv(source, dtype={"variant_id": str, "status": str, "error": str},
+    frame = pd.read_csv(source, dtype=dict.fromkeys(TEXT_COLUMNS, str),
                         keep_default_na=False, na_values=[""])
     if "error" in frame.columns:
         frame["error"] = frame["error"].fillna("")
