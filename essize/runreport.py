@@ -727,7 +727,46 @@ def _clean(value: Any) -> Any:
     return value
 
 
-def read_summary(folder: str | Path) -> dict[str, Any]:
-    """The summary of an earlier ``essize run`` folder (for ``essize compare``)."""
+def read_summary(folder: str | Path, option: str = "STUDIES") -> dict[str, Any]:
+    """The summary of an earlier ``essize run`` folder (for ``essize compare``).
+
+    Raises
+    ------
+    ConfigError : (key ``option``, the file as value) a summary.json that cannot be read,
+        is not UTF-8 JSON, or is not an object whose ``key_results`` maps names to numbers
+        or text; the message says which and where (line and column of a syntax error)
+    """
+    from essize.errors import ConfigError, Problem
+
     path = Path(folder) / "summary.json"
-    return json.loads(path.read_text(encoding="utf-8"))
+
+    def bad(what: str, line: int | None = None) -> ConfigError:
+        return ConfigError([Problem(option, str(path), "the summary.json of a folder "
+                                    f"written by essize run --out ({what}); run it again "
+                                    "or give the study file", line, str(path))])
+
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise bad("not found") from None
+    except UnicodeDecodeError as exc:
+        raise bad(f"not UTF-8 text: {exc.reason} at byte {exc.start}") from None
+    except OSError as exc:
+        raise bad(f"cannot be read: {exc.strerror or exc}") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise bad(f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}",
+                  exc.lineno) from None
+    except RecursionError:
+        raise bad("not valid JSON: nested too deeply") from None
+    if not isinstance(data, dict):
+        raise bad(f"a JSON object, not {type(data).__name__}")
+    results = data.get("key_results")
+    if not isinstance(results, dict) or not results:
+        raise bad("no key_results object in it")
+    wrong = [k for k, v in results.items()
+             if isinstance(v, bool) or not isinstance(v, int | float | str | None)]
+    if wrong:
+        raise bad(f"key_results.{wrong[0]} is not a number or text")
+    return data

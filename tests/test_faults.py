@@ -94,3 +94,57 @@ def test_d1_returned_frame_has_the_hash_as_text(tmp_path: Path,
     frame = sweep_module.run_sweep(load_study(study, []), [{"train.mass_t": 180.0}],
                                    out=tmp_path / "s.csv", evaluate=lambda s: {"x_kw": 1.0})
     assert frame["study_hash"].tolist() == ["11731e008270"]
+
+
+# --------------------------------------------------------------------------------------
+# D12: compare with a corrupt run folder: a keyed message, not a JSONDecodeError
+
+
+def run_folder(folder: Path, text: str) -> Path:
+    folder.mkdir()
+    (folder / "summary.json").write_text(text, encoding="utf-8")
+    return folder
+
+
+GOOD = '{"key_results": {"regenerated_mwh_per_year": 10.0, "best": "ess"}}'
+
+
+@pytest.mark.parametrize(("text", "words"), [
+    ("{not json", "not valid JSON: Expecting property name enclosed in double quotes at "
+                  "line 1 column 2"),
+    ("[1, 2]", "a JSON object, not list"),
+    ('{"study": "x"}', "no key_results object in it"),
+    ('{"key_results": {"a_kw": [1]}}', "key_results.a_kw is not a number or text"),
+    ("[" * 100_000, "not valid JSON"),
+])
+def test_d12_compare_with_a_corrupt_run_folder(tmp_path: Path, text: str, words: str) -> None:
+    good = run_folder(tmp_path / "good", GOOD)
+    bad = run_folder(tmp_path / "bad", text)
+    out = tmp_path / "cmp"
+    result = invoke("compare", good, bad, "--out", out)
+    assert result.exit_code == 2, result.output
+    no_traceback(result)
+    flat = " ".join(result.output.split())
+    assert "STUDIES" in flat, flat
+    assert str(bad / "summary.json") in flat, flat
+    assert words in flat, flat
+    assert not out.exists()
+
+
+def test_d12_read_summary_of_a_good_folder(tmp_path: Path) -> None:
+    from essize.runreport import read_summary
+
+    folder = run_folder(tmp_path / "good", GOOD)
+    assert read_summary(folder)["key_results"] == {"regenerated_mwh_per_year": 10.0,
+                                                   "best": "ess"}
+
+
+def test_d12_summary_that_is_not_utf8(tmp_path: Path) -> None:
+    good = run_folder(tmp_path / "good", GOOD)
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "summary.json").write_bytes(b'{"key_results": "\xff"}')
+    result = invoke("compare", good, bad)
+    assert result.exit_code == 2, result.output
+    no_traceback(result)
+    assert "not UTF-8 text" in result.output
