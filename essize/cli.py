@@ -9,7 +9,9 @@ Long commands show their stages and a progress bar with elapsed time on stderr
 from __future__ import annotations
 
 import difflib
+import errno
 import json
+import os
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -136,11 +138,51 @@ def main(
     _state["debug"] = debug
 
 
+def _given(name: str | None, given: tuple[Path | None, ...]) -> bool:
+    """Whether ``name`` is (in, or a temporary sibling of) a path the user gave."""
+    if not name:
+        return False
+    target = Path(os.path.abspath(name))
+    for path in given:
+        if path is None:
+            continue
+        mine = Path(os.path.abspath(path))
+        if target == mine or mine in target.parents:
+            return True
+        if target.parent == mine.parent and target.name.startswith(f".{mine.name[:200]}."):
+            return True
+    return False
+
+
+def os_error_message(exc: OSError) -> str:
+    """``cannot OPERATION PATH: REASON`` for an OSError (the operation as the library
+    named it with :func:`essize.io.doing`, else read from the error)."""
+    path = exc.filename if exc.filename is not None else getattr(exc, "essize_path", None)
+    op = getattr(exc, "essize_operation", None)
+    if op is None:
+        op = "rename" if exc.filename2 is not None else "access"
+    where = f" {os.fsdecode(path)}" if path is not None else ""
+    if exc.filename2 is not None:
+        where += f" to {os.fsdecode(exc.filename2)}"
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    code = errno.errorcode.get(exc.errno, "") if exc.errno else ""
+    return f"cannot {op}{where}: {reason}" + (f" ({code})" if code else "")
+
+
 @contextmanager
-def errors_to_exit() -> Iterator[None]:
-    """Map essize errors to a one-line (or one-list) message and an exit code."""
+def errors_to_exit(*given: Path | None) -> Iterator[None]:
+    """Map essize errors to a one-line (or one-list) message and an exit code; any
+    ``OSError`` to ``cannot OPERATION PATH: REASON``, exit 2 when the path is one of
+    ``given`` (the paths the user named) and 1 otherwise."""
     try:
         yield
+    except OSError as exc:
+        if _state["debug"]:
+            raise
+        names = (exc.filename, exc.filename2, getattr(exc, "essize_path", None))
+        mine = any(_given(n if n is None else os.fsdecode(n), given) for n in names)
+        err.print(f"[bold red]error:[/] {escape(os_error_message(exc))}")
+        raise typer.Exit(2 if mine else 1) from None
     except (ConfigError, ModelError) as exc:
         if _state["debug"]:
             raise
@@ -156,6 +198,16 @@ def errors_to_exit() -> Iterator[None]:
             raise
         err.print(f"[bold red]error:[/] {escape(str(exc))}")
         raise typer.Exit(1) from None
+
+
+def _check_outputs(*outputs: tuple[str, Path | None, bool]) -> None:
+    """Check every output location (option, path, is a folder) before anything is
+    computed (:func:`essize.io.check_output`): a bad one is a ConfigError, exit 2."""
+    from essize.io import check_output
+
+    for option, path, folder in outputs:
+        if path is not None:
+            check_output(path, option, folder=folder)
 
 
 def _load(study: Path | None, overrides: list[str] | None, warn: bool = False) -> Study:
@@ -224,7 +276,8 @@ def regen_cli(
     from essize.regen import regen
     from essize.report import regen_table, write_series_csv
 
-    with errors_to_exit():
+    with errors_to_exit(study, csv):
+        _check_outputs(("--csv", csv, False))
         s = _load(study, overrides)
         result = regen(s, convention)
         if csv is not None:
@@ -251,7 +304,8 @@ def timetable_cli(
     from essize.report import timetable_tables, write_timetable_outputs
     from essize.timetable import timetable
 
-    with errors_to_exit():
+    with errors_to_exit(study, out_dir):
+        _check_outputs(("--out", out_dir, True))
         s = _load(study, overrides)
         names = [p.name for p in s.timetable.periods] if s.timetable else []
         if period is not None and period not in names:
@@ -277,7 +331,8 @@ def profile_cli(
     from essize.profiles import profile
     from essize.report import profile_tables, write_profile_outputs
 
-    with errors_to_exit():
+    with errors_to_exit(study, out_dir):
+        _check_outputs(("--out", out_dir, True))
         s = _load(study, overrides, warn=True)
         with progress_for(as_json) as bar:
             result = profile(s, progress=bar)
@@ -304,7 +359,8 @@ def size_cli(
     from essize.report import sizing_tables, write_sizing_outputs
     from essize.sizing import size
 
-    with errors_to_exit():
+    with errors_to_exit(study, out_dir):
+        _check_outputs(("--out", out_dir, True))
         s = _load(study, overrides, warn=True)
         with progress_for(as_json) as bar:
             result = size(s, solver=solver, progress=bar)
@@ -333,7 +389,8 @@ def evaluate_cli(
     from essize.plans import evaluate, load_plan
     from essize.report import evaluation_table, write_evaluation
 
-    with errors_to_exit():
+    with errors_to_exit(study, plan, out_dir):
+        _check_outputs(("--out", out_dir, True))
         s = _load(study, overrides, warn=True)
         if s.sizing is None:
             raise ConfigError([Problem("sizing", MISSING, "a sizing: block (the plan's "
@@ -370,7 +427,8 @@ def run_cli(
     from essize.report import profile_tables, sizing_tables
     from essize.runreport import summary, write_run
 
-    with errors_to_exit():
+    with errors_to_exit(study, out_dir):
+        _check_outputs(("--out", out_dir, True))
         path = study if study is not None else default_run_study_path()
         s = _warned(load_study(path, overrides or []))
         with progress_for(as_json) as bar:
@@ -408,7 +466,7 @@ def validate_cli(
     invalid study {"valid": false, "study", "problems": [{"path", "value", "expected",
     "line", "source"}]} and exit code 2.
     """
-    with errors_to_exit():
+    with errors_to_exit(study):
         try:
             s = _load(study, overrides, warn=not as_json)
         except ConfigError as exc:
@@ -460,7 +518,7 @@ def init_cli(
     from essize.io import write_file_atomic
     from essize.template import TEMPLATE
 
-    with errors_to_exit():
+    with errors_to_exit(path):
         if path.exists() and not force:
             raise ConfigError([Problem("PATH", str(path), "a file that does not exist yet "
                                        "(or --force to overwrite it)")])
@@ -481,7 +539,8 @@ def compare_cli(
     """Key results of several studies side by side, with the deltas to the first."""
     from essize.compare import compare, compare_table, write_compare
 
-    with errors_to_exit():
+    with errors_to_exit(*studies, out_dir):
+        _check_outputs(("--out", out_dir, True))
         with progress_for(as_json) as bar:
             frame = compare(studies, overrides or [], solver=solver, progress=bar)
         written = write_compare(frame, out_dir) if out_dir is not None else []
@@ -506,7 +565,8 @@ def sensitivity_cli(
     the optimal sizes, ranked, with a tornado plot."""
     from essize.sensitivity import parse_vary, sensitivity, sensitivity_table, write_tornado
 
-    with errors_to_exit():
+    with errors_to_exit(study, out_dir):
+        _check_outputs(("--out", out_dir, True))
         base = _load(study, overrides, warn=True)
         ranges = parse_vary(vary)
         with progress_for(as_json) as bar:
@@ -550,7 +610,8 @@ def sweep_cli(
         variants_from_sets,
     )
 
-    with errors_to_exit():
+    with errors_to_exit(study, grid, cases, out_file):
+        _check_outputs(("--out", out_file, False))
         given = [o for o, v in (("--grid", grid), ("--cases", cases), ("--set", values))
                  if v]
         if len(given) != 1:
@@ -620,7 +681,8 @@ def paper_cli(
     from essize.paper import reproduce, write_outputs
     from essize.report import paper_tables
 
-    with errors_to_exit():
+    with errors_to_exit(out_dir):
+        _check_outputs(("--out", out_dir, True))
         rep = reproduce(_load(None, overrides))
         written = write_outputs(rep, out_dir) if out_dir is not None else []
         _emit(rep.to_dict(), lambda: paper_tables(rep), written, out_dir, as_json)

@@ -62,30 +62,157 @@ def _chmod_tree(root: Path, umask: int) -> None:
             os.chmod(full, mode)
 
 
-def _check_parent(path: Path, option: str) -> None:
+#: The longest file name most file systems take (ext4, XFS, APFS, NTFS: 255 bytes).
+NAME_MAX_BYTES = 255
+
+_KINDS = ((stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+          (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"), (stat.S_ISDIR, "a folder"),
+          (stat.S_ISREG, "a file"))
+
+
+def _kind(mode: int) -> str:
+    return next((name for test, name in _KINDS if test(mode)), "not a regular file")
+
+
+def _probe(folder: Path, option: str, path: Path) -> None:
+    """ConfigError unless a file can be created in ``folder`` (a real try, removed at once:
+    the only test that holds for root, read-only file systems and /proc alike)."""
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".essize-probe.", suffix=".tmp", dir=folder)
+    except OSError as exc:
+        raise ConfigError([Problem(option, str(path), f"a path in a writable folder (cannot "
+                                   f"create a file in {folder}: {exc.strerror or exc})")]
+                          ) from None
+    os.close(fd)
+    os.unlink(tmp)
+
+
+def _check_name(path: Path, option: str) -> None:
+    if len(os.fsencode(path.name)) > NAME_MAX_BYTES:
+        raise ConfigError([Problem(option, str(path), f"a file name of at most "
+                                   f"{NAME_MAX_BYTES} bytes (this one has "
+                                   f"{len(os.fsencode(path.name))})")])
+
+
+def _check_parent_folder(path: Path, option: str) -> Path:
     parent = path.parent
+    if not parent.exists():
+        raise ConfigError([Problem(option, str(path), f"a path in an existing folder "
+                                   f"({parent} does not exist)")])
     if not parent.is_dir():
-        raise ConfigError([Problem(option, str(path),
-                                   f"an output path in an existing folder ({parent} does not "
-                                   "exist)")])
-    if path.is_dir():
-        raise ConfigError([Problem(option, str(path), "a file path, not a folder")])
+        raise ConfigError([Problem(option, str(path), f"a path in a folder ({parent} is "
+                                   f"{_kind(parent.stat().st_mode)}, not a folder)")])
+    return parent
+
+
+def check_output(path: str | Path, option: str = "output", *, folder: bool = False,
+                 replace_special: bool = False) -> Path:
+    """Check, before anything is computed, that ``path`` can be written: its folder exists,
+    is a folder and a file can be created in it; its name fits (255 bytes); what is there
+    already is of the right kind: for a file (``folder=False``) a regular file, not a
+    folder, a device (``/dev/full``), a FIFO, a socket or a symbolic link (these only with
+    ``replace_special=True``: the atomic rename would replace the device or the link with
+    a file); for a folder (``folder=True``) a folder, in which files can be created.
+
+    Returns ``path``. Raises ConfigError (key ``option``, the path as value) saying what
+    is wrong.
+    """
+    path = Path(path)
+    if not path.name or path.name in {".", ".."}:
+        path = Path(os.path.abspath(path))
+    _check_name(path, option)
+    parent = _check_parent_folder(path, option)
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        st = None
+    except OSError as exc:
+        raise ConfigError([Problem(option, str(path), f"a path that can be checked "
+                                   f"({exc.strerror or exc})")]) from None
+    if folder:
+        mode = os.stat(path).st_mode if st is not None else None
+        if mode is not None and not stat.S_ISDIR(mode):
+            what = "" if stat.S_ISREG(mode) else f" (this is {_kind(mode)})"
+            raise ConfigError([Problem(option, str(path), f"a folder path, not a file{what}")])
+        if st is not None:
+            _probe(path, option, path)
+    elif st is not None:
+        if stat.S_ISLNK(st.st_mode) and not replace_special:
+            raise ConfigError([Problem(option, str(path), "a path that is not a symbolic "
+                                       "link (writing would replace the link with a file; "
+                                       f"give its target {os.path.realpath(path)} instead)")])
+        mode = os.stat(path).st_mode if stat.S_ISLNK(st.st_mode) else st.st_mode
+        if stat.S_ISDIR(mode):
+            raise ConfigError([Problem(option, str(path), "a file path, not a folder")])
+        if not stat.S_ISREG(mode) and not replace_special:
+            raise ConfigError([Problem(option, str(path), f"a regular file or a new path "
+                                       f"(this is {_kind(mode)}, which writing would "
+                                       "replace with a file)")])
+    _probe(parent, option, path)
+    return path
+
+
+def safe_name(text: str, max_bytes: int = 200) -> str:
+    """``text`` (a name the user wrote: a period, a site, a scenario) as one file-name
+    component: path separators, NUL and other control characters as ``_``, a leading dot
+    as ``_`` (no hidden file, no ``..``), cut to ``max_bytes`` bytes of UTF-8 (default
+    200, leaving room for a prefix and an extension within 255) at a character boundary;
+    an empty result is ``_``."""
+    cleaned = "".join("_" if ch in "/\\" or ord(ch) < 32 or ord(ch) == 127 else ch
+                      for ch in str(text))
+    if cleaned.startswith("."):
+        cleaned = "_" + cleaned[1:]
+    raw = cleaned.encode("utf-8", "surrogatepass")
+    if len(raw) > max_bytes:
+        cleaned = raw[:max_bytes].decode("utf-8", "ignore")
+    return cleaned or "_"
+
+
+def _check_parent(path: Path, option: str) -> None:
+    check_output(path, option)
+
+
+@contextmanager
+def doing(operation: str, path: str | Path) -> Iterator[None]:
+    """Name the operation of an ``OSError`` raised inside (``essize_operation``, e.g.
+    ``"write"``; ``essize_path``, the output it was for, when the error has no file name),
+    for the CLI's message; the error itself goes on unchanged."""
+    try:
+        yield
+    except OSError as exc:
+        if getattr(exc, "essize_operation", None) is None:
+            exc.essize_operation = operation  # type: ignore[attr-defined]
+            exc.essize_path = str(path)  # type: ignore[attr-defined]
+        raise
+
+
+def _fsync(path: Path) -> None:
+    """Flush a written file to the disk (so that the rename publishes complete data)."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def write_file_atomic(path: str | Path, write: Callable[[Path], None], option: str = "output"
                       ) -> Path:
     """Call ``write(tmp_path)`` and move the result to ``path`` only if it succeeded (its
     mode the umask's, as a plain ``open`` would give: 0644 under umask 022)."""
-    path = Path(path)
-    _check_parent(path, option)
+    path = check_output(path, option)
     umask = current_umask()
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    with doing("create a temporary file beside", path):
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name[:200]}.", suffix=".tmp",
+                                   dir=path.parent)
     os.close(fd)
     tmp_path = Path(tmp)
     try:
-        write(tmp_path)
-        os.chmod(tmp_path, _file_mode(umask))
-        os.replace(tmp_path, path)
+        with doing("write", path):
+            write(tmp_path)
+            _fsync(tmp_path)
+            os.chmod(tmp_path, _file_mode(umask))
+        with doing("move into place", path):
+            os.replace(tmp_path, path)
     finally:
         if tmp_path.exists():
             tmp_path.unlink()
@@ -104,33 +231,32 @@ def atomic_dir(path: str | Path, option: str = "--out", *, replace: bool = False
     Either way the folders and files written get the umask's modes (0755 and 0644 under
     umask 022) before they are moved.
     """
-    path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise ConfigError([Problem(option, str(path), "a folder path, not a file")])
-    if not path.parent.is_dir():
-        raise ConfigError([Problem(option, str(path),
-                                   f"a folder whose parent exists ({path.parent} does not)")])
+    path = check_output(path, option, folder=True)
     umask = current_umask()
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    with doing("create a temporary folder beside", path):
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name[:200]}.", suffix=".tmp",
+                                    dir=path.parent))
     try:
-        yield tmp
-        _chmod_tree(tmp, umask)
-        if not replace:
-            path.mkdir(exist_ok=True)
-            for item in sorted(tmp.rglob("*")):
-                target = path / item.relative_to(tmp)
-                if item.is_dir():
-                    target.mkdir(exist_ok=True)
-                else:
-                    os.replace(item, target)
-            return
-        old = None
-        if path.exists():
-            old = path.with_name(f".{path.name}.old-{os.getpid()}")
-            os.replace(path, old)
-        os.replace(tmp, path)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+        with doing("write into", path):
+            yield tmp
+            _chmod_tree(tmp, umask)
+        with doing("move into place", path):
+            if not replace:
+                path.mkdir(exist_ok=True)
+                for item in sorted(tmp.rglob("*")):
+                    target = path / item.relative_to(tmp)
+                    if item.is_dir():
+                        target.mkdir(exist_ok=True)
+                    else:
+                        os.replace(item, target)
+                return
+            old = None
+            if path.exists():
+                old = path.with_name(f".{path.name}.old-{os.getpid()}")
+                os.replace(path, old)
+            os.replace(tmp, path)
+            if old is not None:
+                shutil.rmtree(old, ignore_errors=True)
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)

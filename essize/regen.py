@@ -466,6 +466,15 @@ def regen(study: Study, convention: Convention | None = None,
     """
     run = require_run(study)
     convention = _check_convention(convention or run.convention)
+    # overflow and NaN are found by _check_finite (a ModelError), not warned of line by line
+    with np.errstate(over="ignore", invalid="ignore"):
+        result = _regen(study, run, convention, time_step_s)
+    _check_finite(result)
+    return result
+
+
+def _regen(study: Study, run: Run, convention: Convention, time_step_s: float | None
+           ) -> RegenResult:
     series = time_series(study.train, study.environment, run, convention, time_step_s)
     energies = integrate_phases(series)
     peaks = peak_powers(series)
@@ -485,6 +494,25 @@ def regen(study: Study, convention: Convention | None = None,
         closed = {k: float(v) / J_PER_KWH for k, v in cf.as_dict().items()}
     return RegenResult(convention, phases, float(e.regen_share_pct()), regenerated, drawn,
                        friction, prof.distance(), closed, series)
+
+
+def _check_finite(result: RegenResult) -> None:
+    """ModelError if the run's figures are not finite (inputs such as train.mass_t = 1e308
+    or run.v_max_mps = 1e200 overflow double precision): nothing non-finite is reported
+    or written."""
+    figures = {"regenerated_kwh": result.regenerated_kwh, "drawn_kwh": result.drawn_kwh,
+               "friction_kwh": result.friction_kwh, "distance_m": result.distance_m,
+               **{f"{k}.energy_kwh": p.energy_kwh for k, p in result.phases.items()},
+               **{f"{k}.peak_power_kw": p.peak_power_kw for k, p in result.phases.items()},
+               **{f"closed_form.{k}_kwh": v for k, v in (result.closed_form_kwh or {}).items()}}
+    bad = [k for k, v in figures.items() if not math.isfinite(v)]
+    numeric = result.series.select_dtypes("number")
+    bad += [f"series.{c}" for c in numeric.columns if not np.isfinite(numeric[c]).all()]
+    if bad:
+        raise ModelError(
+            "the run's results are not finite numbers (" + ", ".join(bad[:6])
+            + (", ..." if len(bad) > 6 else "") + "): an input is too large for double "
+            "precision (check train.mass_t, run.v_max_mps and the run: times)")
 
 
 def eq24_electrical_power(t_s: ArrayLike, K1: float, K_ae: float, M: float, V_max: float,

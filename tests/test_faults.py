@@ -14,6 +14,7 @@ from typer.testing import CliRunner
 
 import essize.sweep as sweep_module
 from essize.cli import app
+from essize.io import write_file_atomic
 from essize.template import TEMPLATE
 
 runner = CliRunner()
@@ -148,3 +149,158 @@ def test_d12_summary_that_is_not_utf8(tmp_path: Path) -> None:
     assert result.exit_code == 2, result.output
     no_traceback(result)
     assert "not UTF-8 text" in result.output
+
+
+# --------------------------------------------------------------------------------------
+# D6: a non-finite regen result: a ModelError before anything is written
+
+
+@pytest.mark.parametrize("override", ["train.mass_t=1.0e+308", "run.v_max_mps=1.0e+200"])
+def test_d6_regen_with_an_overflowing_input_writes_nothing(tmp_path: Path,
+                                                           override: str) -> None:
+    csv = tmp_path / "s.csv"
+    result = invoke("regen", "--set", override, "--csv", csv)
+    assert result.exit_code == 2, result.output
+    no_traceback(result)
+    assert "not finite numbers" in result.output
+    assert "RuntimeWarning" not in result.output
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_d6_regen_library_raises_model_error() -> None:
+    from essize.config import default_study_path, load_study
+    from essize.errors import ModelError
+    from essize.regen import regen
+
+    with pytest.raises(ModelError, match="regenerated_kwh"):
+        regen(load_study(default_study_path(), ["train.mass_t=1.0e+308"]))
+
+
+# --------------------------------------------------------------------------------------
+# D8 (and D11): outputs that cannot be written are refused before anything is computed
+
+
+@pytest.fixture
+def no_regen(monkeypatch: pytest.MonkeyPatch) -> list[Any]:
+    """regen replaced by a spy: a refused output must be refused before it is called."""
+    import essize.regen
+
+    calls: list[Any] = []
+    monkeypatch.setattr(essize.regen, "regen", lambda *a, **k: calls.append(a))
+    return calls
+
+
+def _paths(tmp_path: Path) -> dict[str, tuple[str, str]]:
+    (tmp_path / "file.txt").write_text("x", encoding="utf-8")
+    (tmp_path / "target.csv").write_text("keep", encoding="utf-8")
+    (tmp_path / "link.csv").symlink_to(tmp_path / "target.csv")
+    return {
+        "proc": ("/proc/x", "cannot create a file in /proc"),
+        "under a file": (str(tmp_path / "file.txt" / "out.csv"), "is a file, not a folder"),
+        "no folder": (str(tmp_path / "nodir" / "s.csv"), "does not exist"),
+        "device": ("/dev/full", "this is a character device"),
+        "symlink": (str(tmp_path / "link.csv"), "not a symbolic link"),
+        "folder": (str(tmp_path), "a file path, not a folder"),
+        "long name": (str(tmp_path / ("a" * 300 + ".csv")), "at most 255 bytes"),
+    }
+
+
+@pytest.mark.parametrize("case", ["proc", "under a file", "no folder", "device", "symlink",
+                                  "folder", "long name"])
+def test_d8_regen_csv_that_cannot_be_written_is_refused_first(
+        tmp_path: Path, no_regen: list[Any], case: str) -> None:
+    path, words = _paths(tmp_path)[case]
+    before = sorted(p.name for p in tmp_path.iterdir())
+    result = invoke("regen", "--csv", path)
+    assert result.exit_code == 2, result.output
+    no_traceback(result)
+    flat = " ".join(result.output.split())
+    assert f"--csv = '{path}'" in flat, flat
+    assert words in flat, flat
+    assert no_regen == []                                  # nothing computed
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    assert (tmp_path / "target.csv").read_text(encoding="utf-8") == "keep"
+    assert Path("/dev/full").is_char_device()
+
+
+@pytest.mark.parametrize(("command", "option"), [
+    (("run",), "--out"), (("sweep", "STUDY", "--set", "train.mass_t=1,2"), "--out"),
+    (("compare", "STUDY", "STUDY"), "--out"), (("paper",), "--out"),
+    (("timetable", "STUDY"), "--out"), (("profile", "STUDY"), "--out"),
+    (("size", "STUDY"), "--out"), (("sensitivity", "STUDY", "--vary", "train.mass_t=1:2"),
+                                   "--out"),
+])
+def test_d8_every_command_checks_its_out_before_computing(
+        tmp_path: Path, command: tuple[str, ...], option: str) -> None:
+    study = tmp_path / "t.yaml"
+    study.write_text(TEMPLATE, encoding="utf-8")
+    (tmp_path / "file.txt").write_text("x", encoding="utf-8")
+    target = tmp_path / "file.txt" / "out"
+    args = [str(study) if a == "STUDY" else a for a in command]
+    result = invoke(*args, option, target)
+    assert result.exit_code == 2, result.output
+    no_traceback(result)
+    flat = " ".join(result.output.split())
+    assert f"{option} = '{target}'" in flat, flat
+    assert "is a file, not a folder" in flat, flat
+
+
+def test_d8_run_out_in_proc_is_refused(no_regen: list[Any]) -> None:
+    result = invoke("run", "--out", "/proc/x")
+    assert result.exit_code == 2, result.output
+    no_traceback(result)
+    assert "cannot create a file in /proc" in result.output
+
+
+# --------------------------------------------------------------------------------------
+# the class: any OSError becomes "cannot OPERATION PATH: REASON", exit 2 for the user's
+# path, 1 otherwise
+
+
+def test_oserror_on_the_users_output_is_exit_2(tmp_path: Path,
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    import errno
+
+    import essize.report
+
+    def full(_frame: Any, path: Any, *_a: Any, **_k: Any) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    csv = tmp_path / "s.csv"
+    monkeypatch.setattr(essize.report, "write_series_csv",
+                        lambda series, path: write_file_atomic(
+                            path, lambda tmp: full(series, tmp), "--csv"))
+    result = invoke("regen", "--csv", csv)
+    assert result.exit_code == 2, result.output
+    no_traceback(result)
+    flat = " ".join(result.output.split())
+    assert f"cannot write {csv}: No space left on device (ENOSPC)" in flat, flat
+    assert list(tmp_path.iterdir()) == []                  # no temporary file left
+
+
+def test_oserror_elsewhere_is_exit_1(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import errno
+
+    import essize.regen
+
+    def broken(*_a: Any, **_k: Any) -> None:
+        raise PermissionError(errno.EACCES, "Permission denied", "/usr/share/essize/data.csv")
+
+    monkeypatch.setattr(essize.regen, "regen", broken)
+    result = invoke("regen")
+    assert result.exit_code == 1, result.output
+    no_traceback(result)
+    flat = " ".join(result.output.split())
+    assert "cannot access /usr/share/essize/data.csv: Permission denied (EACCES)" in flat
+
+
+def test_safe_name_makes_one_component_of_any_text() -> None:
+    from essize.io import safe_name
+
+    assert safe_name("peak/off-peak") == "peak_off-peak"
+    assert safe_name("..") == "_."
+    assert safe_name("a\\b\x00c") == "a_b_c"
+    assert safe_name("") == "_"
+    long = safe_name("é" * 300)
+    assert len(long.encode("utf-8")) == 200
+    assert long == "é" * 100
