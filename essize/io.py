@@ -18,7 +18,7 @@ import stat
 import tempfile
 import threading
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 
 from essize.errors import ConfigError, Problem
@@ -195,25 +195,135 @@ def _fsync(path: Path) -> None:
         os.close(fd)
 
 
+#: The temporary folders this process is writing (it holds their writer locks: taking
+#: their folder lock too would wait for itself).
+_OWN: set[str] = set()
+
+
+@contextmanager
+def _folder_lock(folder: Path) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on ``folder`` itself (no lock file is left behind): the
+    short sections that create temporary outputs, swap them into place and sweep away
+    those of dead writers are serialised between processes (two ``essize run --out rep``
+    cannot interleave their renames). Without ``fcntl`` (Windows) nothing is locked."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    if os.path.realpath(folder) in _OWN:    # a temporary folder this process writes
+        yield
+        return
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)            # releases the lock
+
+
+def _lock_fd(fd: int) -> bool:
+    """Take an exclusive ``flock`` on ``fd`` without waiting; False if another process
+    holds it (its writer is alive)."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return False
+    return True
+
+
+def _alive(lock: Path) -> bool:
+    """Whether a live writer holds a ``flock`` on ``lock`` (a temporary file or folder;
+    one that cannot be opened counts as held: it is left alone)."""
+    try:
+        fd = os.open(lock, os.O_RDONLY)
+    except FileNotFoundError:
+        return False
+    except OSError:
+        return True
+    try:
+        return not _lock_fd(fd)
+    finally:
+        os.close(fd)
+
+
+def _remove_tree(path: Path) -> None:
+    """Remove a folder essize wrote, also when its folders were made read-only (mode 555
+    keeps a non-root user from deleting what is in them): write access is given back to
+    each folder, then the removal tried again."""
+    shutil.rmtree(path, ignore_errors=True)
+    if not os.path.lexists(path):
+        return
+    for dirpath, _dirnames, _filenames in os.walk(path):
+        with suppress(OSError):
+            os.chmod(dirpath, 0o700)
+    shutil.rmtree(path, ignore_errors=True)
+
+
+def remove_stale(path: str | Path) -> list[Path]:
+    """Remove what killed writers of ``path`` left beside it: temporary folders and files
+    ``.NAME.XXXXXXXX.tmp`` on which no live process holds a ``flock`` (their writer holds
+    one for as long as it writes; the kernel drops it when the writer dies, even by
+    SIGKILL, so a reused PID or an old date cannot mislead), and ``.NAME.old-PID``
+    (an earlier report set aside during a swap that did not finish). Call it holding the
+    folder lock (:func:`_folder_lock`). Returns what was removed."""
+    import re
+
+    path = Path(path)
+    name = re.escape(path.name[:200])
+    temp = re.compile(rf"^\.{name}\.[A-Za-z0-9_]{{8}}\.tmp$")
+    old = re.compile(rf"^\.{re.escape(path.name)}\.old-[0-9]+$")
+    removed = []
+    try:
+        entries = list(os.scandir(path.parent))
+    except OSError:
+        return []
+    for entry in entries:
+        item = Path(entry.path)
+        if entry.is_symlink():
+            continue
+        if temp.match(entry.name) and entry.is_dir():
+            if _alive(item):
+                continue
+            _remove_tree(item)
+        elif temp.match(entry.name) and entry.is_file():
+            if _alive(item):
+                continue
+            item.unlink(missing_ok=True)
+        elif old.match(entry.name) and entry.is_dir():
+            _remove_tree(item)
+        else:
+            continue
+        removed.append(item)
+    return removed
+
+
 def write_file_atomic(path: str | Path, write: Callable[[Path], None], option: str = "output"
                       ) -> Path:
     """Call ``write(tmp_path)`` and move the result to ``path`` only if it succeeded (its
     mode the umask's, as a plain ``open`` would give: 0644 under umask 022)."""
     path = check_output(path, option)
     umask = current_umask()
-    with doing("create a temporary file beside", path):
+    with doing("create a temporary file beside", path), _folder_lock(path.parent):
+        remove_stale(path)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name[:200]}.", suffix=".tmp",
                                    dir=path.parent)
-    os.close(fd)
+        _lock_fd(fd)            # held while writing: the file is not stale
     tmp_path = Path(tmp)
     try:
         with doing("write", path):
             write(tmp_path)
             _fsync(tmp_path)
             os.chmod(tmp_path, _file_mode(umask))
-        with doing("move into place", path):
+        with doing("move into place", path), _folder_lock(path.parent):
+            check_output(path, option)      # nothing special put there meanwhile
             os.replace(tmp_path, path)
     finally:
+        os.close(fd)
         if tmp_path.exists():
             tmp_path.unlink()
     return path
@@ -233,14 +343,19 @@ def atomic_dir(path: str | Path, option: str = "--out", *, replace: bool = False
     """
     path = check_output(path, option, folder=True)
     umask = current_umask()
-    with doing("create a temporary folder beside", path):
+    with doing("create a temporary folder beside", path), _folder_lock(path.parent):
+        remove_stale(path)
         tmp = Path(tempfile.mkdtemp(prefix=f".{path.name[:200]}.", suffix=".tmp",
                                     dir=path.parent))
+        lock = os.open(tmp, os.O_RDONLY)
+        _lock_fd(lock)          # held while writing: the folder is not stale
+    own = os.path.realpath(tmp)
+    _OWN.add(own)
     try:
         with doing("write into", path):
             yield tmp
             _chmod_tree(tmp, umask)
-        with doing("move into place", path):
+        with doing("move into place", path), _folder_lock(path.parent):
             if not replace:
                 path.mkdir(exist_ok=True)
                 for item in sorted(tmp.rglob("*")):
@@ -256,7 +371,9 @@ def atomic_dir(path: str | Path, option: str = "--out", *, replace: bool = False
                 os.replace(path, old)
             os.replace(tmp, path)
             if old is not None:
-                shutil.rmtree(old, ignore_errors=True)
+                _remove_tree(old)
     finally:
+        _OWN.discard(own)
+        os.close(lock)
         if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+            _remove_tree(tmp)
