@@ -96,12 +96,13 @@ def compare_table(frame: pd.DataFrame) -> Table:
 
 def write_compare(frame: pd.DataFrame, out_dir: str | Path) -> list[Path]:
     """compare.csv (values and deltas) and compare.png (headline figures, one bar per
-    study), written atomically."""
+    study), written atomically into ``out_dir`` (created if needed); other files there are
+    kept (the folder is the user's: ``--out .`` must not replace it whole)."""
     from essize.io import atomic_dir
     from essize.plots import plot_compare
 
     out_dir = Path(out_dir)
-    with atomic_dir(out_dir, replace=True) as tmp:
+    with atomic_dir(out_dir, option="--out") as tmp:
         both = frame.join(deltas(frame).add_prefix("delta_"))
         both.to_csv(tmp / "compare.csv", index_label="study")
         cols = [c for c in HEADLINE if c in frame.columns

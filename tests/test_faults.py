@@ -400,3 +400,15 @@ def test_d9_two_writers_of_one_folder_both_finish(tmp_path: Path) -> None:
     assert errors == []
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
     assert (out / "report.md").read_text(encoding="utf-8") in {f"report {k}" for k in range(4)}
+
+
+def test_compare_out_keeps_the_other_files_of_the_folder(tmp_path: Path) -> None:
+    good = run_folder(tmp_path / "a", GOOD)
+    other = run_folder(tmp_path / "b", GOOD.replace("10.0", "12.5"))
+    out = tmp_path / "work"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine", encoding="utf-8")
+    result = invoke("compare", good, other, "--out", out)
+    assert result.exit_code == 0, result.output
+    assert sorted(p.name for p in out.iterdir()) == ["compare.csv", "compare.png", "notes.txt"]
+    assert (out / "notes.txt").read_text(encoding="utf-8") == "mine"
