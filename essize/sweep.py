@@ -32,7 +32,7 @@ import yaml
 
 from essize.config import Study, study_with
 from essize.errors import MISSING, ConfigError, Problem
-from essize.io import write_file_atomic
+from essize.io import check_output, write_file_atomic
 from essize.pipeline import key_results
 from essize.progress import Progress, ProgressLike, RichProgress, as_progress
 
@@ -522,11 +522,11 @@ def _check_execution(workers: int | None, scheduler: str | None, out: Path | Non
     if scheduler is not None and (not isinstance(scheduler, str) or not scheduler.strip()):
         problems.append(Problem("--scheduler", scheduler, "the address of a running Dask "
                                 "scheduler, e.g. tcp://127.0.0.1:8786"))
-    if out is not None and not out.parent.is_dir():
-        problems.append(Problem("--out", str(out), f"a file in an existing folder "
-                                f"({out.parent} does not exist)"))
-    elif out is not None and out.is_dir():
-        problems.append(Problem("--out", str(out), "a file path, not a folder"))
+    if out is not None:
+        try:
+            check_output(out, "--out")
+        except ConfigError as exc:
+            problems += exc.problems
     if problems:
         raise ConfigError(problems)
 
