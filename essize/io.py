@@ -105,6 +105,15 @@ def _check_parent_folder(path: Path, option: str) -> Path:
     return parent
 
 
+def _normal(path: str | Path) -> Path:
+    """``path``, absolute when its last part is empty, ``.`` or ``..`` (so that its parent
+    and its name are the real ones)."""
+    path = Path(path)
+    if not path.name or path.name in {".", ".."}:
+        path = Path(os.path.abspath(path))
+    return path
+
+
 def check_output(path: str | Path, option: str = "output", *, folder: bool = False,
                  replace_special: bool = False) -> Path:
     """Check, before anything is computed, that ``path`` can be written: its folder exists,
@@ -117,9 +126,7 @@ def check_output(path: str | Path, option: str = "output", *, folder: bool = Fal
     Returns ``path``. Raises ConfigError (key ``option``, the path as value) saying what
     is wrong.
     """
-    path = Path(path)
-    if not path.name or path.name in {".", ".."}:
-        path = Path(os.path.abspath(path))
+    path = _normal(path)
     _check_name(path, option)
     parent = _check_parent_folder(path, option)
     try:
@@ -341,9 +348,13 @@ def atomic_dir(path: str | Path, option: str = "--out", *, replace: bool = False
     Either way the folders and files written get the umask's modes (0755 and 0644 under
     umask 022) before they are moved.
     """
-    path = check_output(path, option, folder=True)
+    path = _normal(path)
+    _check_name(path, option)
+    _check_parent_folder(path, option)
     umask = current_umask()
     with doing("create a temporary folder beside", path), _folder_lock(path.parent):
+        # checked under the lock: another writer's swap cannot be half done meanwhile
+        check_output(path, option, folder=True)
         remove_stale(path)
         tmp = Path(tempfile.mkdtemp(prefix=f".{path.name[:200]}.", suffix=".tmp",
                                     dir=path.parent))
