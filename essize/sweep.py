@@ -32,7 +32,7 @@ import yaml
 
 from essize.config import Study, study_with
 from essize.errors import MISSING, ConfigError, Problem
-from essize.io import write_file_atomic
+from essize.io import check_output, write_file_atomic
 from essize.pipeline import key_results
 from essize.progress import Progress, ProgressLike, RichProgress, as_progress
 
@@ -425,8 +425,13 @@ def evaluate_variant(study: Study, variant: Mapping[str, Any], solver: str = "CL
 # reading its file gives, however it was computed (in process, on Dask, resumed)
 
 
+#: Columns that hold text whatever they look like: a hex id such as ``11731e008270`` (or
+#: ``123456789012``) would otherwise be read back as a number (``inf``, ``1.2e11``).
+TEXT_COLUMNS = ("variant_id", "status", "error", "study_hash", "best")
+
+
 def _read_csv(source: Any) -> pd.DataFrame:
-    frame = pd.read_csv(source, dtype={"variant_id": str, "status": str, "error": str},
+    frame = pd.read_csv(source, dtype=dict.fromkeys(TEXT_COLUMNS, str),
                         keep_default_na=False, na_values=[""])
     if "error" in frame.columns:
         frame["error"] = frame["error"].fillna("")
@@ -517,11 +522,11 @@ def _check_execution(workers: int | None, scheduler: str | None, out: Path | Non
     if scheduler is not None and (not isinstance(scheduler, str) or not scheduler.strip()):
         problems.append(Problem("--scheduler", scheduler, "the address of a running Dask "
                                 "scheduler, e.g. tcp://127.0.0.1:8786"))
-    if out is not None and not out.parent.is_dir():
-        problems.append(Problem("--out", str(out), f"a file in an existing folder "
-                                f"({out.parent} does not exist)"))
-    elif out is not None and out.is_dir():
-        problems.append(Problem("--out", str(out), "a file path, not a folder"))
+    if out is not None:
+        try:
+            check_output(out, "--out")
+        except ConfigError as exc:
+            problems += exc.problems
     if problems:
         raise ConfigError(problems)
 
