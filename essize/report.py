@@ -13,7 +13,7 @@ from rich.table import Table
 from rich.text import Text
 
 from essize import fmt
-from essize.io import write_file_atomic
+from essize.io import safe_name, write_file_atomic
 from essize.regen import PHASES, RegenResult
 
 if TYPE_CHECKING:
@@ -211,8 +211,9 @@ def write_timetable_outputs(result: TimetableResult, out_dir: str | Path) -> lis
     names = []
     with atomic_dir(out_dir) as tmp:
         for name, fleet in result.fleets.items():
-            fleet.to_frame().to_csv(tmp / f"fleet_{name}.csv", index=False, float_format="%.6g")
-            names.append(f"fleet_{name}.csv")
+            file = f"fleet_{safe_name(name)}.csv"       # a period's name: the user's text
+            fleet.to_frame().to_csv(tmp / file, index=False, float_format="%.6g")
+            names.append(file)
         for table in ("interstations", "stations", "periods"):
             getattr(result, table).to_csv(tmp / f"{table}.csv", index=False)
             names.append(f"{table}.csv")
@@ -337,7 +338,7 @@ def write_profile_outputs(result: ProfileResult, out_dir: str | Path) -> list[Pa
             tmp / "energy_balance.csv", index=False)
         names += ["profiles.csv", "sites.csv", "periods.csv", "energy_balance.csv"]
         for key, run in result.runs.items():
-            name = key.replace("/", "_")
+            name = safe_name(key)       # "scenario/period", the user's names
             scenario = key.split("/")[0] if "/" in key else None
             network_frame(run).to_csv(tmp / f"network_{name}.csv", index=False,
                                       float_format="%.6g")

@@ -21,7 +21,7 @@ import pandas as pd
 import yaml
 
 from essize import fmt
-from essize.io import atomic_dir
+from essize.io import atomic_dir, safe_name
 from essize.pipeline import RunResult
 from essize.plots import report_plots
 
@@ -698,7 +698,7 @@ def write_run(result: RunResult, out_dir: str | Path, *, source: Path | None = N
         result.profiles.profiles.to_csv(tmp / "profiles.csv", index=False,
                                         float_format="%.6g")
         for key, run in result.profiles.runs.items():
-            network_frame(run).to_csv(tmp / f"network_{key.replace('/', '_')}.csv",
+            network_frame(run).to_csv(tmp / f"network_{safe_name(key)}.csv",
                                       index=False, float_format="%.6g")
         (tmp / "study.resolved.yaml").write_text(resolved_yaml(result.study),
                                                  encoding="utf-8")

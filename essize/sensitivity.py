@@ -9,10 +9,9 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
-import yaml
 from rich.table import Table
 
-from essize.config import Study, study_with
+from essize.config import Study, parse_yaml_value, study_with
 from essize.errors import ConfigError, Problem
 from essize.progress import ProgressLike, prefixed
 
@@ -32,10 +31,11 @@ def parse_vary(items: list[str]) -> dict[str, tuple[Any, Any]]:
             problems.append(Problem("--vary", item, "KEY=LOW:HIGH, e.g. "
                                     "train.mass_t=180:220"))
             continue
-        try:
-            lo, hi = yaml.safe_load(low), yaml.safe_load(high)
-        except yaml.YAMLError:
-            problems.append(Problem(f"--vary {key}", rng, "two numbers LOW:HIGH"))
+        try:       # as --set reads a value: 1e3 a number, non-finite ones refused
+            lo = parse_yaml_value(low, key, "--vary")
+            hi = parse_yaml_value(high, key, "--vary")
+        except ConfigError:
+            problems.append(Problem(f"--vary {key}", rng, "two finite numbers LOW:HIGH"))
             continue
         if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in (lo, hi)):
             problems.append(Problem(f"--vary {key}", rng, "two numbers LOW:HIGH"))

@@ -16,6 +16,7 @@ finished there (resume).
 from __future__ import annotations
 
 import csv
+import dataclasses
 import gc
 import hashlib
 import io
@@ -30,7 +31,7 @@ from typing import Any
 import pandas as pd
 import yaml
 
-from essize.config import Study, study_with
+from essize.config import Study, StudyLoader, parse_yaml_value, read_user_text, study_with
 from essize.errors import MISSING, ConfigError, Problem
 from essize.io import check_output, write_file_atomic
 from essize.pipeline import key_results
@@ -81,22 +82,17 @@ def _product(keys: Sequence[str], values: Sequence[Sequence[Any]]) -> list[Varia
 
 
 def _read_text(path: Path, option: str) -> str:
-    try:
-        return path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise ConfigError([Problem(option, str(path), "an existing file (not found)")]
-                          ) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError([Problem(option, str(path), f"a readable UTF-8 text file ({exc})")]
-                          ) from None
+    """A grid or cases file, read as the study is (:func:`essize.config.read_user_text`:
+    a FIFO, device or folder refused at once, the size bounded)."""
+    return read_user_text(path, option, encoding="utf-8-sig")
 
 
 def _compose(text: str, name: str) -> yaml.Node | None:
     try:
-        return yaml.compose(text, Loader=yaml.SafeLoader)
+        return yaml.compose(text, Loader=StudyLoader)   # depth and aliases bounded
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
-        line = mark.line + 1 if mark is not None else None
+        line = getattr(exc, "line", None) or (mark.line + 1 if mark is not None else None)
         what = getattr(exc, "problem", None) or str(exc)
         raise ConfigError([Problem("--grid", MISSING, f"valid YAML: syntax error: {what}",
                                    line, name)]) from None
@@ -104,7 +100,7 @@ def _compose(text: str, name: str) -> yaml.Node | None:
 
 def _construct(node: yaml.Node) -> Any:
     """The Python value of one composed node, with ``yaml.safe_load`` semantics."""
-    return yaml.SafeLoader("").construct_document(node)
+    return StudyLoader("").construct_document(node)
 
 
 def _grid_entry(key_node: yaml.Node, value_node: yaml.Node, name: str
@@ -231,10 +227,9 @@ def _case(keys: list[str], cells: list[str], line: int, name: str
         if not cell.strip():
             continue
         try:
-            variant[key] = yaml.safe_load(cell)
-        except yaml.YAMLError as exc:
-            what = getattr(exc, "problem", None) or str(exc)
-            problems.append(Problem(key, cell, f"a YAML value ({what})", line, name))
+            variant[key] = parse_yaml_value(cell, key, "--cases")
+        except ConfigError as exc:
+            problems += [dataclasses.replace(p, line=line, source=name) for p in exc.problems]
     return variant, problems
 
 
@@ -322,11 +317,9 @@ def _one_set(text: str) -> tuple[str, list[Any], list[Problem]]:
                                     "empty)", source="--set"))
             continue
         try:
-            value = yaml.safe_load(item)
-        except yaml.YAMLError as exc:
-            what = getattr(exc, "problem", None) or str(exc)
-            problems.append(Problem(key, item.strip(), f"a YAML value ({what})",
-                                    source="--set"))
+            value = parse_yaml_value(item, key, "--set")
+        except ConfigError as exc:
+            problems += exc.problems
             continue
         if any(_same(value, v) for v in values):
             problems.append(Problem(key, value, "distinct values (this one is given twice)",

@@ -334,3 +334,48 @@ def test_read_user_text(tmp_path: Path) -> None:
     assert "not utf-8 text" in info.value.problems[0].expected
     with pytest.raises(FileNotFoundError):
         check_regular_file(tmp_path / "none.yaml")
+
+
+# --------------------------------------------------------------------------------------
+# the batch inputs read as the study is: grids, cases, --set lists, --vary ranges
+
+
+def test_d13_yaml12_floats_in_batch_inputs(tmp_path: Path) -> None:
+    from essize.sensitivity import parse_vary
+    from essize.sweep import variants_from_cases, variants_from_grid, variants_from_sets
+
+    grid = tmp_path / "grid.yaml"
+    grid.write_text("train.mass_t: [1e2, 2.5E+2]\n", encoding="utf-8")
+    assert variants_from_grid(grid) == [{"train.mass_t": 100.0}, {"train.mass_t": 250.0}]
+    cases = tmp_path / "cases.csv"
+    cases.write_text("train.mass_t\n1e2\n", encoding="utf-8")
+    assert variants_from_cases(cases) == [{"train.mass_t": 100.0}]
+    assert variants_from_sets(["train.mass_t=1e2,2e2"]) == [{"train.mass_t": 100.0},
+                                                           {"train.mass_t": 200.0}]
+    assert parse_vary(["train.mass_t=1.8e2:2.2e2"]) == {"train.mass_t": (180.0, 220.0)}
+    # a non-finite value is read (inf), and its variant fails at validation, with the reason
+    cases.write_text("train.mass_t\n1e2\n1e999\n", encoding="utf-8")
+    inf = variants_from_cases(cases)[1]["train.mass_t"]
+    assert math.isinf(inf)
+    with pytest.raises(ConfigError, match="not a finite number"):
+        config.study_with(config.load_study(PAPER), {"train.mass_t": inf})
+
+
+def test_d2_d4_grid_read_with_the_limits(tmp_path: Path) -> None:
+    from essize.sweep import variants_from_grid
+
+    grid = tmp_path / "grid.yaml"
+    grid.write_text("train.mass_t: " + "[" * 500 + "]" * 500 + "\n", encoding="utf-8")
+    with pytest.raises(ConfigError, match="nest"):
+        variants_from_grid(grid)
+
+
+def test_fifo_grid_refused(tmp_path: Path) -> None:
+    fifo = tmp_path / "grid.yaml"
+    os.mkfifo(fifo)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run([sys.executable, "-c", "from essize.sweep import variants_from_grid;"
+                           f"variants_from_grid({str(fifo)!r})"], capture_output=True,
+                          text=True, timeout=20, env=env, cwd=tmp_path, check=False)
+    assert done.returncode == 1          # the ConfigError, raised at once: no hang
+    assert "it is a FIFO (named pipe), not a regular file" in done.stderr
