@@ -32,6 +32,7 @@ from essize.config import (
     supply_warnings,
 )
 from essize.errors import MISSING, ConfigError, EssizeError, ModelError, Problem, SolverError
+from essize.io import check_replaceable
 from essize.progress import NO_PROGRESS, Progress, RichProgress
 
 EXIT_CODES = ("Exit codes: 0 done; 1 failure (a solver or the network could not give a "
@@ -429,6 +430,8 @@ def run_cli(
 
     with errors_to_exit(study, out_dir):
         _check_outputs(("--out", out_dir, True))
+        if out_dir is not None:      # replaced whole: only an earlier report, before computing
+            check_replaceable(out_dir, "--out", "manifest.json")
         path = study if study is not None else default_run_study_path()
         s = _warned(load_study(path, overrides or []))
         with progress_for(as_json) as bar:
@@ -567,6 +570,8 @@ def sensitivity_cli(
 
     with errors_to_exit(study, out_dir):
         _check_outputs(("--out", out_dir, True))
+        if out_dir is not None:      # replaced whole: only an earlier one, before computing
+            check_replaceable(out_dir, "--out", "sensitivity.csv")
         base = _load(study, overrides, warn=True)
         ranges = parse_vary(vary)
         with progress_for(as_json) as bar:

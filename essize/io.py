@@ -114,6 +114,29 @@ def _normal(path: str | Path) -> Path:
     return path
 
 
+def check_replaceable(path: str | Path, option: str, marker: str) -> Path:
+    """Check that a report folder ``path`` may be replaced whole: it does not exist, is
+    empty, or holds ``marker`` (the file every report of that kind has, e.g. a run's
+    ``manifest.json``): an earlier report. Any other folder (``--out ~``, a project
+    folder) is refused, since replacing it would delete its files. Returns ``path``;
+    raises ConfigError (key ``option``)."""
+    path = _normal(path)
+    if not path.is_dir() or (path / marker).exists():
+        return path
+    try:
+        entries = sorted(p.name for p in path.iterdir())
+    except OSError as exc:
+        raise ConfigError([Problem(option, str(path), f"a folder that can be listed "
+                                   f"({exc.strerror or exc})")]) from None
+    if not entries:
+        return path
+    shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
+    raise ConfigError([Problem(option, str(path), f"a new or empty folder, or an earlier "
+                               f"report (one with {marker}): this folder holds "
+                               f"{len(entries)} other entr{'y' if len(entries) == 1 else 'ies'}"
+                               f" ({shown}) that replacing it would delete")])
+
+
 def check_output(path: str | Path, option: str = "output", *, folder: bool = False,
                  replace_special: bool = False) -> Path:
     """Check, before anything is computed, that ``path`` can be written: its folder exists,

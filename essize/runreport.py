@@ -21,7 +21,7 @@ import pandas as pd
 import yaml
 
 from essize import fmt
-from essize.io import atomic_dir, safe_name
+from essize.io import atomic_dir, check_replaceable, safe_name
 from essize.pipeline import RunResult
 from essize.plots import report_plots
 
@@ -690,6 +690,7 @@ def write_run(result: RunResult, out_dir: str | Path, *, source: Path | None = N
 
     out_dir = Path(out_dir)
     man = manifest(result, source, solver, overrides or [])
+    check_replaceable(out_dir, "--out", "manifest.json")   # an earlier report, or nothing
     with atomic_dir(out_dir, replace=True) as tmp:
         plots = report_plots(result, tmp)
         tables = _tables(result)

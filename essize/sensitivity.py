@@ -135,10 +135,11 @@ def _num(v: Any, key: str | None = None) -> str:
 def write_tornado(result: SensitivityResult, out_dir: str | Path) -> list[Path]:
     """sensitivity.csv and tornado.png (one panel per output, bars from low to high
     around the base), written atomically."""
-    from essize.io import atomic_dir
+    from essize.io import atomic_dir, check_replaceable
     from essize.plots import plot_tornado
 
     out_dir = Path(out_dir)
+    check_replaceable(out_dir, "--out", "sensitivity.csv")  # an earlier one, or nothing
     with atomic_dir(out_dir, replace=True) as tmp:
         result.ranked().to_csv(tmp / "sensitivity.csv", index=False)
         plot_tornado(result, (*OUTPUTS[:2], OUTPUTS[5]), tmp / "tornado.png")

@@ -412,3 +412,47 @@ def test_compare_out_keeps_the_other_files_of_the_folder(tmp_path: Path) -> None
     assert result.exit_code == 0, result.output
     assert sorted(p.name for p in out.iterdir()) == ["compare.csv", "compare.png", "notes.txt"]
     assert (out / "notes.txt").read_text(encoding="utf-8") == "mine"
+
+
+# --------------------------------------------------------------------------------------
+# a report folder replaced whole: only an earlier report (or nothing) is replaced
+
+
+@pytest.mark.parametrize(("command", "marker"), [("run", "manifest.json"),
+                                                 ("sensitivity", "sensitivity.csv")])
+def test_out_folder_with_other_files_is_not_replaced(tmp_path: Path, no_regen: list[Any],
+                                                     command: str, marker: str) -> None:
+    """``run --out ~`` would have replaced the home folder with a report: a folder holding
+    other files is refused before anything is computed, and keeps its files."""
+    home = tmp_path / "home"
+    home.mkdir()
+    (home / "thesis.tex").write_text("mine", encoding="utf-8")
+    args = [command, "--out", str(home)]
+    if command == "sensitivity":
+        study = Path(__file__).resolve().parents[1] / "configs" / "paper-case.yaml"
+        args = [command, str(study), "--vary", "train.mass_t=180:220", "--out", str(home)]
+    result = invoke(*args)
+    assert result.exit_code == 2, result.output
+    no_traceback(result)
+    assert "thesis.tex" in result.output
+    assert marker in result.output
+    assert (home / "thesis.tex").read_text(encoding="utf-8") == "mine"
+    assert no_regen == []
+
+
+def test_check_replaceable_accepts_new_empty_and_earlier_reports(tmp_path: Path) -> None:
+    from essize.errors import ConfigError
+    from essize.io import check_replaceable
+
+    assert check_replaceable(tmp_path / "new", "--out", "manifest.json") == tmp_path / "new"
+    (tmp_path / "empty").mkdir()
+    check_replaceable(tmp_path / "empty", "--out", "manifest.json")
+    earlier = tmp_path / "earlier"
+    earlier.mkdir()
+    (earlier / "manifest.json").write_text("{}", encoding="utf-8")
+    (earlier / "report.html").write_text("", encoding="utf-8")
+    check_replaceable(earlier, "--out", "manifest.json")
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "a.txt").write_text("", encoding="utf-8")
+    with pytest.raises(ConfigError, match="1 other entry"):
+        check_replaceable(tmp_path / "other", "--out", "manifest.json")
