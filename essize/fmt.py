@@ -215,7 +215,7 @@ LABEL_COLUMNS = frozenset({"alternative", "site", "period", "scenario", "technol
                            "name", "variant_id", "key", "claim", "where", "verdict"})
 
 
-def _suffix(key: str) -> str | None:
+def unit_suffix(key: str) -> str | None:
     """The longest unit suffix of ``key`` (or None)."""
     best = None
     for suffix in UNITS:
@@ -232,7 +232,7 @@ def unit_of(key: str | None) -> Unit:
     key = str(key)
     if key in KEY_UNITS:
         return KEY_UNITS[key]
-    suffix = _suffix(key)
+    suffix = unit_suffix(key)
     return UNITS[suffix] if suffix is not None else _PLAIN
 
 
@@ -246,7 +246,7 @@ def label(key: str) -> str:
     alt, _, rest = key.partition("_")
     if alt in ALTERNATIVE_NAMES and rest:
         return f"{alt}: {label(rest)}"
-    suffix = _suffix(key)
+    suffix = unit_suffix(key)
     stem = key[: -len(suffix)] if suffix else key
     words = [_WORDS.get(w, w) for w in stem.replace("-", "_").split("_") if w]
     text = " ".join(words) if words else key

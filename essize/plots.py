@@ -157,20 +157,18 @@ EN50163_DC_V = {600.0: (400.0, 400.0, 600.0, 720.0, 800.0),
                 1500.0: (1000.0, 1000.0, 1500.0, 1800.0, 1950.0),
                 3000.0: (2000.0, 2000.0, 3000.0, 3600.0, 3900.0)}
 
-_UNITS = (("_mwh_per_year", "MWh/yr"), ("_eur_per_year", "EUR/yr"), ("_kwh_per_h", "kWh/h"),
-          ("_kwh_per_day", "kWh/day"), ("_kwh", "kWh"), ("_kw", "kW"), ("_eur", "EUR"),
-          ("_pct", "%"), ("_years", "yr"), ("_v", "V"), ("_s", "s"), ("_km", "km"))
-
 _SCENARIO_STYLES = ("-", "--", ":", "-.")
 
 
 def unit_label(key: str) -> str:
     """A result key as an axis label, words then the unit in brackets
     (``burnt_mwh_per_year`` -> ``burnt [MWh/yr]``; ``[-]`` for a key without a unit)."""
-    for suffix, unit in _UNITS:
-        if key.endswith(suffix):
-            return f"{key[:-len(suffix)].replace('_', ' ')} [{unit}]"
-    return f"{key.replace('_', ' ')} [-]"
+    from essize import fmt
+
+    suffix = fmt.unit_suffix(key)       # the units of essize.fmt, one table for all outputs
+    if suffix is None:
+        return f"{key.replace('_', ' ')} [-]"
+    return f"{key[:-len(suffix)].replace('_', ' ')} [{fmt.UNITS[suffix].text}]"
 
 
 def save_figure(fig, path: Path, dpi: int = DPI) -> Path:
