@@ -33,6 +33,7 @@ from essize.config import (
 )
 from essize.errors import MISSING, ConfigError, EssizeError, ModelError, Problem, SolverError
 from essize.io import check_replaceable
+from essize.preflight import preflight
 from essize.progress import NO_PROGRESS, Progress, RichProgress
 
 EXIT_CODES = ("Exit codes: 0 done; 1 failure (a solver or the network could not give a "
@@ -463,7 +464,9 @@ def validate_cli(
     overrides: SetOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
-    """Check a study (keys, types, values, cross-key consistency) without running it.
+    """Check a study (keys, types, values, cross-key consistency, the limits) and run its
+    cheap stages (the runs and trips, the trains each period needs, the paper's single run)
+    without the network or the sizing: what it accepts, the commands accept.
 
     With --json: {"valid": true, "study", "blocks", "commands", "warnings"}, or on an
     invalid study {"valid": false, "study", "problems": [{"path", "value", "expected",
@@ -472,6 +475,7 @@ def validate_cli(
     with errors_to_exit(study):
         try:
             s = _load(study, overrides, warn=not as_json)
+            preflight(s)
         except ConfigError as exc:
             if not as_json:
                 raise

@@ -37,7 +37,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from essize.config import (
     Study,
-    _problems_from_validation,
+    problems_from_validation,
     read_yaml,
     study_with,
 )
@@ -132,7 +132,7 @@ def validate_plan(data: Any, study: Study, source: str = "<dict>",
     try:
         plan = Plan.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(_problems_from_validation(exc, lines or {}, set(), source,
+        raise ConfigError(problems_from_validation(exc, lines or {}, set(), source,
                                                     root=Plan), study=source,
                           what="plan") from None
     problems = check_plan(study, plan)

@@ -34,6 +34,7 @@ import numpy as np
 import pandas as pd
 
 from essize.config import Line, Period, Study, Timetable
+from essize.config.budget import fleet_problems
 from essize.driving import Lane, Runs, drive
 from essize.errors import MISSING, ConfigError, Problem
 from essize.line import DOWN, UP, LineGeometry
@@ -328,11 +329,28 @@ def _min_headway(study: Study, runs: Runs, index: dict[LaneKey, int], period: Pe
     return best, where
 
 
-def timetable(study: Study) -> TimetableResult:
-    """Runs of every interstation, direction and period; trips; the fleet; the tables.
+@dataclass(frozen=True)
+class TimetablePlan:
+    """What the timetable knows before it allocates a fleet: the runs, the trips, the
+    planner's per-period rows and (day mode) each vehicle's duty."""
+
+    lanes: list[Lane]
+    index: dict[LaneKey, int]
+    runs: Runs
+    trips: dict[tuple[str, str], Trajectory]
+    period_rows: list[dict[str, Any]]
+    duties: list[list[tuple[float, str, str]]] | None
+
+
+def plan(study: Study) -> TimetablePlan:
+    """Runs of every interstation, direction and period, the trips, the trains each period
+    needs, checked against the headways the runs allow and the study's ``limits`` (trains
+    in service, time steps x trains x network nodes), with no fleet allocated: what
+    ``essize validate`` runs so that whatever it accepts, :func:`timetable` builds.
 
     Raises ConfigError for a study without line or timetable, a train that cannot run the
-    line, or a headway shorter than the dwell and run times allow.
+    line, a headway shorter than the dwell and run times allow, or a fleet beyond the
+    limits.
     """
     if study.line is None or study.timetable is None:
         missing = [k for k in ("line", "timetable") if getattr(study, k) is None]
@@ -340,8 +358,10 @@ def timetable(study: Study) -> TimetableResult:
     line, tt, train = study.line, study.timetable, study.train
     geo = LineGeometry.from_line(line)
     lanes, index = build_lanes(study)
-    runs = drive(train, study.environment, geo, lanes, study.driving.position_step_m,
-                 study.driving.remotor_below_mps)
+    with np.errstate(over="ignore", invalid="ignore"):   # checked just below
+        runs = drive(train, study.environment, geo, lanes, study.driving.position_step_m,
+                     study.driving.remotor_below_mps)
+    _check_finite_runs(runs)
     n = line.n_interstations
     trips = {(p.name, d): trip(runs, [index[LaneKey(p.name, d, k)] for k in range(n)],
                                _dwells(line, d), train.auxiliary_power_w)
@@ -355,21 +375,58 @@ def timetable(study: Study) -> TimetableResult:
                                     f"run times allow at {where}"))
         t_up, t_down = trips[(p.name, "up")].duration_s, trips[(p.name, "down")].duration_s
         cycle_min = t_up + t_down + 2 * tt.turnaround_s
+        trains = math.ceil(cycle_min / p.headway_s - 1e-9)
         period_rows.append({"name": p.name, "start_hhmm": p.start_hhmm, "end_hhmm": p.end_hhmm,
-                            "headway_s": p.headway_s,
-                            "trains_in_service": math.ceil(cycle_min / p.headway_s - 1e-9),
+                            "headway_s": p.headway_s, "trains_in_service": trains,
                             "trip_time_up_s": t_up, "trip_time_down_s": t_down,
                             "cycle_time_s": cycle_min, "min_headway_s": need})
+        if tt.mode != "day":
+            steps = len(_grid(p.headway_s, tt.time_step_s)) - 1
+            problems += fleet_problems(study, f"timetable.periods.{pk}.headway_s",
+                                       p.headway_s, p.name, steps, trains)
     if problems:
         raise ConfigError(problems)
+    duties = None
+    if tt.mode == "day":
+        duties = _duties(study, trips)
+        steps, columns = _day_shape(study, trips, duties)
+        problems = fleet_problems(study, "timetable.periods",
+                                  f"{len(tt.periods)} periods", "the day", steps, len(duties),
+                                  columns)
+        if problems:
+            raise ConfigError(problems)
+    return TimetablePlan(lanes, index, runs, trips, period_rows, duties)
+
+
+def _check_finite_runs(runs: Runs) -> None:
+    """ConfigError if a run's times or energies are not finite numbers (an input such as
+    train.mass_t = 1e308 overflows double precision): nothing non-finite goes further."""
+    bad = [name for name, a in (("run times", runs.t_s), ("speeds", runs.v_mps),
+                                ("energies", runs.e_elec_j), ("forces", runs.force_n))
+           if not np.isfinite(a).all()]
+    if bad:
+        raise ConfigError([Problem("train", MISSING, (
+            f"a train whose runs are finite numbers; its {', '.join(bad)} are not: an input "
+            "is too large (or small) for double precision (check train.mass_t and the "
+            "train's forces, powers and resistance)"))])
+
+
+def timetable(study: Study) -> TimetableResult:
+    """Runs of every interstation, direction and period; trips; the fleet; the tables.
+
+    Raises ConfigError as :func:`plan` does, before any fleet is allocated.
+    """
+    pl = plan(study)
+    tt, train = study.timetable, study.train
+    runs, index, trips = pl.runs, pl.index, pl.trips
     summary = runs.summary()
-    inter = _interstation_table(study, lanes, index, summary)
+    inter = _interstation_table(study, pl.lanes, index, summary)
     stations = _station_table(study, inter)
-    periods = pd.DataFrame(period_rows)
+    periods = pd.DataFrame(pl.period_rows)
     per_hour = stations.groupby("period", sort=False)["regenerated_kwh_per_h"].sum()
     periods["regenerated_kwh_per_h"] = periods["name"].map(per_hour).to_numpy()
     if tt.mode == "day":
-        fleets, in_service = _day_fleet(study, trips)
+        fleets, in_service = _day_fleet(study, trips, pl.duties)
         periods["trains_in_service"] = periods["name"].map(in_service).to_numpy()
     else:
         fleets = {p.name: _steady_fleet(p, trips, tt, train.auxiliary_power_w)
@@ -453,18 +510,10 @@ def _departures(study: Study, trips: dict) -> list[tuple[float, str, str]]:
     return sorted(out)
 
 
-def _day_fleet(study: Study, trips: dict) -> tuple[dict[str, Fleet], dict[str, int]]:
-    """Vehicles assigned to the day's departures; the day's fleet.
-
-    At each terminal the most recently arrived train that has completed its turnaround
-    departs first (last in, first out); this needs the fewest vehicles, like any rule that
-    uses a waiting train whenever there is one, and leaves the trains not needed after a peak
-    idle, so that they can be withdrawn. A train that waits at a terminal longer than
-    turnaround + 2 x the longest headway is stabled meanwhile: out of service, auxiliaries
-    off (a study assumption, C).
-    """
-    tt, aux = study.timetable, study.train.auxiliary_power_w
-    stable_after = tt.turnaround_s + 2 * max(p.headway_s for p in tt.periods)
+def _duties(study: Study, trips: dict) -> list[list[tuple[float, str, str]]]:
+    """Each vehicle's departures (time, direction, period) over the day: at each terminal
+    the most recently arrived ready train departs first (see :func:`_day_fleet`)."""
+    tt = study.timetable
     waiting: dict[str, list[tuple[float, int]]] = {"up": [], "down": []}  # by departing dir
     duties: list[list[tuple[float, str, str]]] = []
     for t, direction, period in _departures(study, trips):
@@ -480,6 +529,41 @@ def _day_fleet(study: Study, trips: dict) -> tuple[dict[str, Fleet], dict[str, i
         duties[v].append((t, direction, period))
         arrive = t + trips[(period, direction)].duration_s
         waiting["down" if direction == "up" else "up"].append((arrive + tt.turnaround_s, v))
+    return duties
+
+
+def _day_shape(study: Study, trips: dict, duties: list[list[tuple[float, str, str]]]
+               ) -> tuple[int, int]:
+    """(time steps, columns) of the day's fleet: the grid from the first period's start to
+    the last arrival, and one column per spell of service (a vehicle stabled in between
+    starts a new one, as :func:`_day_fleet` builds them)."""
+    tt = study.timetable
+    stable_after = tt.turnaround_s + 2 * max(p.headway_s for p in tt.periods)
+    start = min(p.start_s for p in tt.periods)
+    end, columns = start, 0
+    for duty in duties:
+        arrived = None
+        for t, d, period in duty:
+            if arrived is None or t - arrived > stable_after:
+                columns += 1
+            arrived = t + trips[(period, d)].duration_s
+            end = max(end, arrived)
+    return max(1, math.ceil((end - start) / tt.time_step_s)), columns
+
+
+def _day_fleet(study: Study, trips: dict, duties: list[list[tuple[float, str, str]]]
+               ) -> tuple[dict[str, Fleet], dict[str, int]]:
+    """Vehicles assigned to the day's departures; the day's fleet.
+
+    At each terminal the most recently arrived train that has completed its turnaround
+    departs first (last in, first out); this needs the fewest vehicles, like any rule that
+    uses a waiting train whenever there is one, and leaves the trains not needed after a peak
+    idle, so that they can be withdrawn. A train that waits at a terminal longer than
+    turnaround + 2 x the longest headway is stabled meanwhile: out of service, auxiliaries
+    off (a study assumption, C). ``duties``: from :func:`_duties`.
+    """
+    tt, aux = study.timetable, study.train.auxiliary_power_w
+    stable_after = tt.turnaround_s + 2 * max(p.headway_s for p in tt.periods)
     trajs = []
     for v, duty in enumerate(duties):
         blocks: list[list[Trajectory]] = [[]]

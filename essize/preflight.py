@@ -1,0 +1,37 @@
+"""The checks ``essize validate`` runs beyond the study's keys: the cheap stages whose
+bad-input errors the commands would otherwise find only once they run.
+
+- With a line and a timetable: :func:`essize.timetable.plan` (the runs of every
+  interstation at ``driving.position_step_m``, the trips, the headway each period's dwell
+  and run times allow, and the trains and fleet cells against ``limits``), allocating no
+  fleet.
+- With a run: :func:`essize.regen.regen` of the paper's single run (its figures finite),
+  and with a line as well, the run's end on the line (:func:`essize.timetable.run_fleet`).
+
+Each stage is bounded by the allocation budget the study passed
+(:mod:`essize.config.budget`), so preflight takes well under a second on the bundled
+studies. Whatever it accepts, those stages accept when a command runs them.
+"""
+
+from __future__ import annotations
+
+from essize.config import Study
+from essize.errors import MISSING, ConfigError, ModelError, Problem
+
+
+def preflight(study: Study) -> None:
+    """Raise :class:`ConfigError` (every problem, keyed) for what the commands would refuse
+    as bad input in the study's cheap stages (a run whose figures overflow is one problem
+    at ``run``)."""
+    from essize.regen import regen
+    from essize.timetable import plan, run_fleet
+
+    if study.line is not None and study.timetable is not None:
+        plan(study)
+    if study.run is not None:
+        try:
+            regen(study)
+        except ModelError as exc:
+            raise ConfigError([Problem("run", MISSING, str(exc))]) from None
+        if study.line is not None:
+            run_fleet(study)
