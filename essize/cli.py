@@ -474,8 +474,10 @@ def validate_cli(
     """
     with errors_to_exit(study):
         try:
-            s = _load(study, overrides, warn=not as_json)
+            s = _load(study, overrides)
             preflight(s)
+            if not as_json:
+                _warned(s)
         except ConfigError as exc:
             if not as_json:
                 raise

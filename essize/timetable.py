@@ -382,8 +382,9 @@ def plan(study: Study) -> TimetablePlan:
                             "cycle_time_s": cycle_min, "min_headway_s": need})
         if tt.mode != "day":
             steps = len(_grid(p.headway_s, tt.time_step_s)) - 1
-            problems += fleet_problems(study, f"timetable.periods.{pk}.headway_s",
-                                       p.headway_s, p.name, steps, trains)
+            problems += [q for q in fleet_problems(
+                study, f"timetable.periods.{pk}.headway_s", p.headway_s, p.name, steps, trains)
+                if q.path not in {r.path for r in problems}]   # one message per key
     if problems:
         raise ConfigError(problems)
     duties = None

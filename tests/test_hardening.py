@@ -32,7 +32,9 @@ from essize.config import (
     parse_override,
     parse_yaml_value,
     read_user_text,
+    reading,
 )
+from essize.config.reading import yaml_limits
 from essize.errors import ConfigError
 from tests.helpers import BASE, PAPER, assert_usage_error, edited, line_of, write
 
@@ -124,7 +126,7 @@ def test_d4_alias_bomb_rejected_fast_and_small(tmp_path: Path, levels: int) -> N
 def test_d4_alias_bomb_on_the_command_line(tmp_path: Path) -> None:
     study = write(tmp_path, BASE + bomb(8))
     assert_usage_error(runner.invoke(app, ["validate", str(study)]), "a4.7",
-                       "100,000 nodes", "MAX_YAML_NODES")
+                       "100,000 nodes", "--set limits.max_yaml_nodes=N")
     levels = ["&x0 [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]"]
     levels += [f"&x{k} [" + ", ".join([f"*x{k - 1}"] * 10) + "]" for k in range(1, 8)]
     value = "[" + ", ".join(levels) + "]"
@@ -136,17 +138,36 @@ def test_d4_alias_bomb_on_the_command_line(tmp_path: Path) -> None:
 def test_d4_limits_can_be_raised_or_lowered(monkeypatch: pytest.MonkeyPatch) -> None:
     text = "a: &a [1, 2, 3]\nb: [*a, *a]\n"    # 16 nodes once expanded; 14 after b.1
     assert load_yaml_text(text, "s.yaml")[0]["b"] == [[1, 2, 3], [1, 2, 3]]
-    monkeypatch.setattr(config, "MAX_YAML_NODES", 13)
-    (problem,) = yaml_error(text).problems
+    with yaml_limits(max_yaml_nodes=13):
+        (problem,) = yaml_error(text).problems
     assert problem.expected.startswith("YAML expands to more than 13 nodes")
     assert problem.path == "b.1"
-    monkeypatch.setattr(config, "MAX_YAML_NODES", 16)
-    monkeypatch.setattr(config, "MAX_YAML_DEPTH", 4)   # the mapping, b, b.0, b.0.0
+    assert load_yaml_text(text, "s.yaml")[0]["a"] == [1, 2, 3]   # the block ended
+    monkeypatch.setattr(reading, "MAX_YAML_NODES", 16)     # for the process
+    monkeypatch.setattr(reading, "MAX_YAML_DEPTH", 4)      # the mapping, b, b.0, b.0.0
     assert load_yaml_text(text, "s.yaml")[0]["a"] == [1, 2, 3]
     with pytest.raises(ConfigError) as info:
         parse_yaml_value("[[1]]", "b.c")             # the key's two parts count
     assert info.value.problems[0].expected.startswith("YAML nested deeper than 4 levels")
     assert parse_yaml_value("[1]", "b.c") == [1]
+    with pytest.raises(TypeError, match="unknown YAML limits"), yaml_limits(max_nodes=3):
+        pass
+
+
+def test_d4_set_raises_the_yaml_limits_the_study_is_read_under(tmp_path: Path) -> None:
+    text = BASE + "".join(f"x_{line}\n" for line in bomb(4).splitlines())
+    study = write(tmp_path, text)
+    assert_usage_error(runner.invoke(app, ["validate", str(study)]), "100,000 nodes",
+                       "--set limits.max_yaml_nodes=N")
+    raised = runner.invoke(app, ["validate", str(study), "--set", "limits.max_yaml_nodes=2e5"])
+    # read under the raised limit: what is left is the unknown keys, not the YAML limit
+    assert_usage_error(raised, "x_a0", "unknown key")
+    assert "nodes" not in raised.stderr
+    # a limit that is not a count is reported at its key, and the default applies
+    assert_usage_error(runner.invoke(app, ["validate", str(study), "--set",
+                                           "limits.max_yaml_nodes=0"]), "100,000 nodes")
+    low = runner.invoke(app, ["validate", str(PAPER), "--set", "limits.max_file_bytes=10"])
+    assert_usage_error(low, "a file of at most 10 bytes", "limits.max_file_bytes")
 
 
 def test_d4_recursive_alias_refused() -> None:

@@ -5,8 +5,11 @@ The figures and the key that drives each (named in the message, with the figure)
 - stations on the line (``line.stations``) against ``limits.max_stations``;
 - service periods (``timetable.periods``) against ``limits.max_periods``;
 - positions of the driving grid: one run per period, direction and interstation, each
-  sampled every ``driving.position_step_m`` over the longest interstation (the runs are
-  stacked in one array, :func:`essize.driving.drive`), against ``limits.max_positions``;
+  sampled every ``driving.position_step_m`` over the longest interstation; the positions
+  per run (the driving integration steps through them: about 0.6 ms each on the example's
+  machine) against ``limits.max_positions_per_run``, and all runs' (stacked in one array
+  by :func:`essize.driving.drive`, about 200 bytes a position) against
+  ``limits.max_positions``;
 - time steps of each period's fleet (``steady_state``: one headway, ``day``: the span of the
   periods, at ``timetable.time_step_s``) and of the single run (``run.t_s_s`` at
   ``run.time_step_s``), against ``limits.max_time_steps``;
@@ -114,24 +117,33 @@ def _position_problems(study: Study) -> list[Problem]:
     longest_m = max(abs(b - a) for a, b in itertools.pairwise(kms)) * 1e3
     runs = len(tt.periods) * 2 * line.n_interstations
 
-    def positions(step_m: float) -> float:
-        return runs * (max(2.0, math.ceil(longest_m / step_m)) + 1)
+    def per_run(step_m: float) -> float:
+        return max(2.0, math.ceil(longest_m / step_m)) + 1
 
     step = study.driving.position_step_m
-    total = positions(step)
-    if total <= lim.max_positions:
-        return []
-    by_step = positions(_DEFAULT_POSITION_STEP_M) <= lim.max_positions
-    path, value = (("driving.position_step_m", step) if by_step
-                   else ("line.stations", f"{len(kms):,} stations over "
-                         f"{abs(kms[-1] - kms[0]):,.3f} km"))
-    return [Problem(path, value, (
-        f"at most {lim.max_positions:,} positions on the driving grid (limits.max_positions): "
-        f"{runs:,} runs (periods x 2 directions x interstations) x "
-        f"{count(total / runs)} positions per run (the longest interstation, "
-        f"{longest_m:,.0f} m, every {step:g} m) = {count(total)}; "
-        + ("a longer position step, " if by_step else "a shorter line or fewer periods, ")
-        + _raise_hint("max_positions")))]
+    where = (f"the longest interstation, {longest_m:,.0f} m, every {step:g} m")
+    extent = ("line.stations", f"{len(kms):,} stations over {abs(kms[-1] - kms[0]):,.3f} km")
+    problems = []
+    if per_run(step) > lim.max_positions_per_run:   # the driving loop steps through them
+        by_step = per_run(_DEFAULT_POSITION_STEP_M) <= lim.max_positions_per_run
+        path, value = ("driving.position_step_m", step) if by_step else extent
+        problems.append(Problem(path, value, (
+            f"at most {lim.max_positions_per_run:,} positions per run "
+            f"(limits.max_positions_per_run): {where} gives {count(per_run(step))}; "
+            + ("a longer position step, " if by_step else "a shorter interstation, ")
+            + _raise_hint("max_positions_per_run"))))
+        return problems
+    if runs * per_run(step) > lim.max_positions:   # every run is held in one array
+        by_step = runs * per_run(_DEFAULT_POSITION_STEP_M) <= lim.max_positions
+        path, value = ("driving.position_step_m", step) if by_step else extent
+        problems.append(Problem(path, value, (
+            f"at most {lim.max_positions:,} positions on the driving grid "
+            f"(limits.max_positions): {runs:,} runs (periods x 2 directions x "
+            f"interstations) x {count(per_run(step))} positions per run ({where}) = "
+            f"{count(runs * per_run(step))}; "
+            + ("a longer position step, " if by_step else "a shorter line or fewer periods, ")
+            + _raise_hint("max_positions"))))
+    return problems
 
 
 def network_nodes(study: Study, n_trains: int) -> int:

@@ -37,7 +37,9 @@ class Limits(StrictModel):
     max_stations: Count = Field(1_000, description="stations on the line [-]")
     max_periods: Count = Field(500, description="service periods of the timetable [-]")
     max_positions: Count = Field(
-        10_000_000, description="positions of the driving grid: runs x positions per run [-]")
+        5_000_000, description="positions of the driving grid: runs x positions per run [-]")
+    max_positions_per_run: Count = Field(
+        100_000, description="positions of one run on the driving grid [-]")
     max_time_steps: Count = Field(
         2_000_000, description="time steps of one period's fleet or of the single run [-]")
     max_trains: Count = Field(1_000, description="trains in service in one period [-]")
