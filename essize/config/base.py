@@ -27,14 +27,11 @@ def limit_si(value_k: float | None) -> float:
     return math.inf if value_k is None else value_k * 1e3
 
 
-
 Km = Annotated[float, Field(ge=-1000.0, le=10000.0)]
 LoadFactor = Annotated[float, Field(ge=0.0, le=2.0)]
 
 
-
 Fraction = Annotated[float, Field(ge=0.0, le=1.0)]
-
 
 
 # Keys that say the same thing in other units: a study gives one of each group.

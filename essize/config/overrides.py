@@ -142,8 +142,6 @@ def apply_overrides(data: dict, overrides: Iterable[str]) -> tuple[dict, set[tup
     return data, paths
 
 
-
-
 def scenario_study(study: Study, scenario: Scenario) -> Study:
     """The study of one scenario: load factors scaled, changes applied, no scenarios
     block. ConfigError if the result is not a valid study (e.g. a load factor above 2)."""
@@ -167,7 +165,6 @@ def scenario_study(study: Study, scenario: Scenario) -> Study:
             else sub.model_dump(exclude_none=True) for sub in study.supply.substations]
     changes.update(scenario.changes)
     return study_with(study, changes)
-
 
 
 def study_with(study: Study, changes: dict[str, Any]) -> Study:

@@ -425,8 +425,6 @@ def parse_yaml_value(raw: str, key: str, source: str = "--set") -> Any:
     return value
 
 
-
-
 def read_yaml(path: str | Path, what: str = "study",
               blocks: str = "train:, environment:, run:, ..."
               ) -> tuple[dict, dict[tuple[str, ...], int]]:

@@ -12,7 +12,6 @@ Alternative = Literal["none", "ess", "reversible", "both"]
 ALTERNATIVES: tuple[Alternative, ...] = ("none", "ess", "reversible", "both")
 
 
-
 # sourced in data/README.md ("Inverter and economics")
 OM_PCT_DEFAULT = 2.5          # fixed O&M, % of capital a year (NREL ATB, battery storage)
 EXPORT_PRICE_DEFAULT = 0.0553  # EUR/kWh: Belgian day-ahead yearly average 2018 (CREG)

@@ -65,8 +65,6 @@ class Timetable(StrictModel):
         0.0, description="margin added to the minimum station headway [s]")
 
 
-
-
 def parse_hhmm(text: str) -> float:
     """'HH:MM' or 'HH:MM:SS' -> seconds after midnight [s]; ValueError if malformed."""
     parts = text.split(":")
