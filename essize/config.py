@@ -29,6 +29,7 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from essize.effort import BrakeEffortCurve, TractiveEffortCurve, check_train, drop_replaced
 from essize.errors import MISSING, ConfigError, Problem
 
 Convention = Literal["physical", "paper"]
@@ -58,7 +59,9 @@ class Train(_Model):
     ``drag_coefficient``, ``frontal_area_m2``, eq. 1-c, 1-d) or Davis coefficients
     (``davis_a_n`` + ``davis_b_n_per_mps`` v + ``davis_c_n_per_mps2`` v^2), not both.
     Traction and electric-brake envelopes: a force limit up to a base speed, then a power
-    limit (base speed = power / force). Keys carry their units; SI values are properties.
+    limit (base speed = power / force), or effort tables F(v) as data sheets give them
+    (``tractive_effort_curve``, ``electric_brake_effort_curve``: essize.effort). Keys carry
+    their units; SI values are properties.
     """
 
     cars: Annotated[int, Field(ge=1)] = Field(description="number of cars n_c [-] (eq. 3)")
@@ -114,6 +117,13 @@ class Train(_Model):
     )
     max_speed_mps: Positive | None = Field(None, description="maximum speed [m/s]")
     max_speed_kmh: Positive | None = Field(None, description="maximum speed [km/h]")
+    tractive_effort_curve: TractiveEffortCurve | None = Field(
+        None, description="tractive effort at the wheels [{speed_kmh, force_kn}, ...], "
+        "piecewise linear; replaces max_traction_force_kn and max_traction_power_kw")
+    electric_brake_effort_curve: BrakeEffortCurve | None = Field(
+        None, description="electric-brake effort at the wheels [{speed_kmh, force_kn}, ...], "
+        "piecewise linear, the rest is friction; replaces max_electric_brake_force_kn and "
+        "max_electric_brake_power_kw")
 
     @model_validator(mode="after")
     def _check(self) -> Train:
@@ -137,6 +147,7 @@ class Train(_Model):
                              "and davis_c_n_per_mps2")
         if self.max_speed_mps is not None and self.max_speed_kmh is not None:
             raise ValueError("give max_speed_mps or max_speed_kmh, not both")
+        check_train(self)  # effort tables: not both with the envelope; the speeds covered
         return self
 
     @property
@@ -192,10 +203,11 @@ class Train(_Model):
 
     @property
     def has_brake_limit(self) -> bool:
-        """True when an electric-brake force or power limit is set."""
+        """True when an electric-brake force or power limit, or its effort table, is set."""
         return (
             self.max_electric_brake_force_kn is not None
             or self.max_electric_brake_power_kw is not None
+            or self.electric_brake_effort_curve is not None
         )
 
     @property
@@ -1875,6 +1887,7 @@ def resolve_presets(data: dict) -> dict:
                                    + ", ".join(names))])
     preset, _ = read_yaml(data_dir() / "trains" / f"{name}.yaml")
     merged = {**preset, **{k: v for k, v in train.items() if k != "preset"}}
+    merged = drop_replaced(merged, list(train))  # a study's effort table drops the envelope
     for group in ALTERNATIVE_KEYS:  # the study's spelling of a quantity wins
         given = group & set(train)
         if given:

@@ -7,6 +7,7 @@ Goodman 2008, paper ref. [10]): integrate the motion in the position domain, whe
 
 1. Forward: from standstill, full traction a = min(a_max, (F_max(v) - R(v, s)) / m_i),
    F_max(v) = min(F_force, P_max / v) (force limit up to the base speed, then power limit),
+   or the train's tractive-effort table interpolated linearly in speed (essize.effort),
    integrated with Heun's method on a uniform grid and capped at the speed limit (where the
    train cruises: traction or electric braking balances the resistance). With a coasting
    rule, traction is off from the coasting speed on, a = -R(v, s) / m_i.
@@ -32,6 +33,7 @@ import numpy as np
 import pandas as pd
 
 from essize import dynamics as dyn
+from essize import effort
 from essize.config import Environment, Train
 from essize.errors import MISSING, ConfigError, Problem
 from essize.line import LineGeometry
@@ -62,10 +64,12 @@ def require_line_train(train: Train) -> None:
     if train.service_deceleration_mps2 is None:
         problems.append(Problem("train.service_deceleration_mps2", MISSING,
                                 "a service braking rate [m/s^2] (needed to stop at stations)"))
-    if train.max_acceleration_mps2 is None and train.max_traction_force_kn is None:
+    if (train.max_acceleration_mps2 is None and train.max_traction_force_kn is None
+            and train.tractive_effort_curve is None):
         problems.append(Problem("train.max_acceleration_mps2", MISSING,
                                 "a maximum acceleration or a traction force limit "
-                                "(max_traction_force_kn), or acceleration is unbounded"))
+                                "(max_traction_force_kn or tractive_effort_curve), or "
+                                "acceleration is unbounded"))
     if problems:
         raise ConfigError(problems)
 
@@ -181,9 +185,9 @@ def _grid(train: Train, env: Environment, geo: LineGeometry, lanes: tuple[Lane, 
 
 
 def _traction_envelope(train: Train, v: np.ndarray) -> np.ndarray:
-    """F_max(v) = min(F_force, P_max / v) [N]; the force limit below the base speed."""
-    return np.minimum(train.max_traction_force_n,
-                      train.max_traction_power_w / np.maximum(v, 1e-12))
+    """F_max(v) [N]: the train's tractive-effort table, or min(F_force, P_max / v), the force
+    limit below the base speed (essize.effort)."""
+    return effort.traction_force_n(train, v)
 
 
 def _forward(train: Train, gr: _Grid, coast_from: np.ndarray, coast_at_m: np.ndarray,
@@ -207,12 +211,8 @@ def _forward(train: Train, gr: _Grid, coast_from: np.ndarray, coast_at_m: np.nda
     b, k_ae, m_i = gr.b[:, 0], gr.k_ae[:, 0], gr.m_i[:, 0]
     w_c = coast_from**2
     w_r = remotor**2
-    f_force = train.max_traction_force_n
-    p_max = train.max_traction_power_w
+    envelope = effort.traction_force_function(train)   # table or force/power envelope
     alpha = m_i / (2 * ds) + k_ae / 2          # of the envelope quadratic in the end speed
-
-    def envelope(v: np.ndarray) -> np.ndarray:
-        return np.minimum(f_force, p_max / np.maximum(v, 1e-12))   # no 0-division
 
     def accel(v: np.ndarray, k1: np.ndarray, c: np.ndarray) -> np.ndarray:
         """Acceleration with the share c of the step coasting (c = 1: traction off)."""
@@ -338,7 +338,8 @@ def drive(train: Train, env: Environment, geo: LineGeometry, lanes: list[Lane] |
     if stalled:
         raise ConfigError([Problem("train", MISSING, f"enough traction to climb: the train stalls "
                                    f"on {lanes[i].label} (load {lanes[i].load_factor:g}); "
-                                   "raise max_traction_force_kn or, when coasting, set "
+                                   "raise max_traction_force_kn (or the "
+                                   "tractive_effort_curve) or, when coasting, set "
                                    "driving.remotor_below_mps") for i in stalled])
     return _kinetics(train, gr, lanes, w, coast, coast_from, coast_at)
 
@@ -356,9 +357,7 @@ def _kinetics(train: Train, gr: _Grid, lanes: tuple[Lane, ...], w: np.ndarray,
     accel = (w[:, 1:] - w[:, :-1]) / (2 * ds)
     force = gr.m_i * accel + r_mean                            # eq. 2 per step
     v_mid = 0.5 * vs
-    with np.errstate(divide="ignore"):
-        f_eb = np.minimum(train.max_electric_brake_force_n,
-                          train.max_electric_brake_power_w / np.maximum(v_mid, 1e-300))
+    f_eb = effort.electric_brake_force_n(train, v_mid)        # table or envelope [N]
     f_elec = np.where(force < 0, np.maximum(force, -f_eb), force)
     eta = train.drive_efficiency
     e_drive = np.where(f_elec > 0, f_elec * ds / eta, f_elec * ds * eta)

@@ -29,6 +29,7 @@ import pandas as pd
 from numpy.typing import ArrayLike
 
 from essize import dynamics as dyn
+from essize import effort
 from essize.config import Convention, Environment, Run, Study, Train
 from essize.errors import MISSING as MISSING_VALUE
 from essize.errors import ConfigError, ModelError, Problem
@@ -188,8 +189,7 @@ def _wheel_power(train: Train, env: Environment, run: Run, v: np.ndarray,
     f_res = k1 + b * v + k_ae * v**2
     force = f_res + train.inertial_mass_kg(run.load_factor) * accel        # eq. 2
     p_wheel = dyn.wheel_power(force, v)
-    p_eb = dyn.electric_brake_power(p_wheel, v, train.max_electric_brake_force_n,
-                                    train.max_electric_brake_power_w)
+    p_eb = dyn.electric_brake_power(p_wheel, v, effort.electric_brake_force_n(train, v))
     return p_wheel, p_eb, force
 
 
