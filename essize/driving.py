@@ -177,7 +177,9 @@ def _grid(train: Train, env: Environment, geo: LineGeometry, lanes: tuple[Lane, 
     x_next = start + direction * np.minimum(s + ds, dist)
     limit = geo.speed_limit.minimum(x_prev - direction * length, x_next)
     cap = np.array([ln.v_cap_mps for ln in lanes])[:, None]
-    limit = np.minimum(np.minimum(limit, train.v_max_mps), cap)
+    # a tractive table with zero force beyond its last point: the train holds that speed
+    top = min(train.v_max_mps, effort.traction_speed_cap_mps(train))
+    limit = np.minimum(np.minimum(limit, top), cap)
     w_lim = limit**2
     w_lim[:, -1] = 0.0
     ones = np.ones_like(ds)

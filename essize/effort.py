@@ -215,6 +215,16 @@ def electric_brake_force_function(train: Any) -> Callable[[np.ndarray], np.ndarr
     return lambda v: envelope_force(v, f_max, p_max)
 
 
+def traction_speed_cap_mps(train: Any) -> float:
+    """The highest speed the drive reaches under power [m/s]: the last point's speed of a
+    tractive table with ``beyond: zero`` (the force falls from F_n to 0 there, so the train
+    holds v_n, traction balancing the resistance, as at a speed limit), else ``inf``."""
+    curve = train.tractive_effort_curve
+    if curve is None or curve[-1].beyond != "zero":
+        return math.inf
+    return curve[-1].speed_kmh * KMH
+
+
 def traction_force_n(train: Any, v_mps: ArrayLike) -> np.ndarray:
     """The largest tractive force at the wheel at speed v [N] (table or envelope)."""
     return traction_force_function(train)(np.asarray(v_mps, dtype=float))
