@@ -8,6 +8,10 @@
    all runs (2 directions x 15 interstations x 5 periods), trips, vehicle assignment and the
    fleet on a 1 s grid. Aim: under 2 s on one core.
 3. Accuracy of the default 5 m position step against 1 m on the trip (run time, energies).
+4. The same trip and day with a curve-defined train (issue #14): LU 2009 Stock with its
+   traction and electric-brake envelopes given as effort tables sampled every 1 km/h
+   (``essize.effort.sample_envelope``). Aim: wall times within 10 % of the envelope's;
+   the trip's run time and energies agree with the envelope's.
 
 Prints best-of-N wall times. Pins BLAS/OpenMP to one thread so that "one core" holds.
 """
@@ -24,13 +28,19 @@ import numpy as np  # noqa: E402
 
 from essize.config import load_study, study_with, validate_study  # noqa: E402
 from essize.driving import Lane, drive  # noqa: E402
+from essize.effort import sample_envelope  # noqa: E402
 from essize.line import LineGeometry  # noqa: E402
 from essize.timetable import timetable, trip  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def twenty_station_study():
+# LU 2009 Stock's envelopes (data/trains/lu-2009-stock.yaml) as tables every 1 km/h
+LU_TABLES = {"tractive_effort_curve": sample_envelope(380, 1800, 80),
+             "electric_brake_effort_curve": sample_envelope(258.4, 4307, 80)}
+
+
+def twenty_station_study(train: dict | None = None):
     stations = [{"name": f"S{i + 1:02d}", "km": round(1.2 * i, 3)} for i in range(20)]
     gradients, km = [], 0.0
     for i in range(19):
@@ -45,7 +55,7 @@ def twenty_station_study():
             gradients.append({"from_km": round(b - 0.25, 3), "to_km": round(b, 3),
                               "gradient_permille": 20.0})
         km = b
-    data = {"name": "bench-20", "train": {"preset": "lu-2009-stock"},
+    data = {"name": "bench-20", "train": {"preset": "lu-2009-stock", **(train or {})},
             "line": {"dwell_s": 30, "stations": stations, "gradients": gradients,
                      "speed_limits": [{"from_km": 0.0, "to_km": km, "v_max_kmh": 80}]}}
     return validate_study(data)
@@ -63,6 +73,56 @@ def trip_at_half_second(study, step_m: float = 5.0):
     return runs, tr, tr.sample(grid)
 
 
+def day_study(train: dict | None = None):
+    metro = load_study(ROOT / "configs" / "example-metro.yaml")
+    if train:
+        # the tables replace the preset's envelopes: remove those (None removes a key)
+        gone = ("max_traction_force_kn", "max_traction_power_kw",
+                "max_electric_brake_force_kn", "max_electric_brake_power_kw")
+        metro = study_with(metro, {**{f"train.{k}": None for k in gone},
+                                   **{f"train.{k}": v for k, v in train.items()}})
+    day = study_with(metro, {"timetable.mode": "day"})
+    return study_with(day, {"timetable.periods": [
+        {**p.model_dump(exclude_none=True), "headway_s": 140.0}
+        for p in day.timetable.periods]})
+
+
+def interleaved(fns: tuple, repeat: int) -> tuple[list[float], list[object]]:
+    """Best wall times of calls taken in turn (so that a load on a shared machine hits all
+    alike) [s], and the last results."""
+    best, out = [float("inf")] * len(fns), [None] * len(fns)
+    for _ in range(repeat):
+        for k, fn in enumerate(fns):
+            t, out[k] = best_of(fn, 1)
+            best[k] = min(best[k], t)
+    return best, out
+
+
+def curves() -> None:
+    """Part 4: the trip and the day with the LU envelopes given as effort tables, timed in
+    turn with the envelope's."""
+    s_env, s_tab = twenty_station_study(), twenty_station_study(LU_TABLES)
+    assert s_tab.train.max_traction_force_kn is None  # the tables replaced the envelopes
+    (t_e, t_c), ((_, tr, _), (_, tr_c, _)) = interleaved(
+        (lambda: trip_at_half_second(s_env), lambda: trip_at_half_second(s_tab)), 10)
+    print(f"curve-defined train (LU envelopes as tables every 1 km/h), timed in turn with "
+          f"the envelope's:\n  20-station trip {t_c * 1e3:.1f} vs {t_e * 1e3:.1f} ms "
+          f"({(t_c / t_e - 1) * 100:+.1f} %); aim within 10 %")
+    e_c, e = tr_c.e_elec_j[-1] / 3.6e6, tr.e_elec_j[-1] / 3.6e6
+    print(f"  trip time {tr_c.duration_s:.2f} vs {tr.duration_s:.2f} s "
+          f"({(tr_c.duration_s / tr.duration_s - 1) * 100:+.3f} %), net energy {e_c:.3f} vs "
+          f"{e:.3f} kWh ({(e_c / e - 1) * 100:+.3f} %)")
+    d_env, d_tab = day_study(), day_study(LU_TABLES)
+    (t_de, t_dc), (r_e, r_c) = interleaved((lambda: timetable(d_env),
+                                            lambda: timetable(d_tab)), 3)
+    fe, fc = r_e.fleets["day"], r_c.fleets["day"]
+    run_e, run_c = r_e.runs.run_time_s.sum(), r_c.runs.run_time_s.sum()
+    print(f"  whole service day {t_dc:.2f} vs {t_de:.2f} s ({(t_dc / t_de - 1) * 100:+.1f} %); "
+          f"aim within 10 %; runs {run_c:.1f} vs {run_e:.1f} s "
+          f"({(run_c / run_e - 1) * 100:+.3f} %), day energy {fc.energy_kwh() / 1e3:.2f} vs "
+          f"{fe.energy_kwh() / 1e3:.2f} MWh")
+
+
 def main() -> None:
     print(f"essize bench/timetable.py on {machine()}, NumPy {np.__version__}")
     s20 = twenty_station_study()
@@ -74,18 +134,15 @@ def main() -> None:
     print(f"  accuracy of 5 m vs 1 m steps: trip time {tr.duration_s:.2f} vs "
           f"{tr1.duration_s:.2f} s, net energy {e5:.3f} vs {e1:.3f} kWh "
           f"({abs(e5 / e1 - 1) * 100:.3f} %)")
-    metro = load_study(ROOT / "configs" / "example-metro.yaml")
-    day_study = study_with(metro, {"timetable.mode": "day"})
-    day_study = study_with(day_study, {"timetable.periods": [
-        {**p.model_dump(exclude_none=True), "headway_s": 140.0}
-        for p in day_study.timetable.periods]})
-    t_day, res = best_of(lambda: timetable(day_study), 3)
+    day = day_study()
+    t_day, res = best_of(lambda: timetable(day), 3)
     fleet = res.fleets["day"]
     print(f"whole service day, 05:30-24:00 at 1 s ({fleet.km.shape[0]:,} steps x "
           f"{fleet.km.shape[1]} trains, peak {int(res.periods['trains_in_service'].max())} in "
           f"service): {t_day:.2f} s; aim < 2 s")
     print(f"  day energy at the pantograph {fleet.energy_kwh() / 1e3:.1f} MWh, of which "
           f"returned {-fleet.p_elec_kw.clip(max=0).sum() / 3.6e6:.1f} MWh")
+    curves()
 
 
 if __name__ == "__main__":
