@@ -33,7 +33,14 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidatorFunctionWrapHandler,
+    WrapValidator,
+)
 from pydantic_core import PydanticCustomError
 
 Beyond = Literal["constant_power", "zero"]
@@ -74,45 +81,105 @@ def _raise(errors: list[dict]) -> None:
         raise ValidationError.from_exception_data("effort curve", errors)
 
 
-def _check_table(points: list[EffortPoint], *, starts: bool) -> list[EffortPoint]:
+def _number(x: Any) -> float | None:
+    """A usable finite number of a raw row, else None (its own error is pydantic's)."""
+    if isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x):
+        return float(x)
+    return None
+
+
+def _rows(value: Sequence[Any]) -> list[tuple[float | None, float | None, Any]]:
+    """(speed_kmh, force_kn, beyond) of each row, validated points or raw mappings."""
+    rows: list[tuple[float | None, float | None, Any]] = []
+    for item in value:
+        if isinstance(item, EffortPoint):
+            rows.append((item.speed_kmh, item.force_kn, item.beyond))
+        elif isinstance(item, dict):
+            rows.append((_number(item.get("speed_kmh")), _number(item.get("force_kn")),
+                         item.get("beyond")))
+        else:
+            rows.append((None, None, None))
+    return rows
+
+
+def _table_errors(rows: list[tuple[float | None, float | None, Any]], starts: bool
+                  ) -> list[dict]:
     """The table rules: first point at 0 km/h, speeds strictly rising, ``beyond`` on the
-    last point only; ``starts``: a tractive table's force at standstill is > 0."""
+    last point only; ``starts``: a tractive table's force at standstill is > 0. Rows whose
+    values are unusable are skipped (pydantic reports them)."""
     errors = []
-    first = points[0]
-    if first.speed_kmh != 0.0:
-        errors.append(_error(0, "speed_kmh", first.speed_kmh,
+    if not rows:
+        return errors
+    v0, f0, _ = rows[0]
+    if v0 is not None and v0 != 0.0:
+        errors.append(_error(0, "speed_kmh", v0,
                              "expected 0: a table starts at standstill (0 km/h)"))
-    if starts and first.force_kn <= 0.0:
-        errors.append(_error(0, "force_kn", first.force_kn,
-                             "expected a starting force > 0 at 0 km/h: with none the train "
-                             "cannot start"))
-    for i in range(1, len(points)):
-        prev, v = points[i - 1].speed_kmh, points[i].speed_kmh
-        if not v > prev:
+    if starts and f0 is not None and f0 <= 0.0:
+        errors.append(_error(0, "force_kn", f0, "expected a starting force > 0 at 0 km/h: "
+                             "with none the train cannot start"))
+    prev = v0
+    for i in range(1, len(rows)):
+        v = rows[i][0]
+        if v is None:
+            continue
+        if prev is not None and not v > prev:
             errors.append(_error(i, "speed_kmh", v, f"expected a speed above the previous "
                                  f"point's {prev:g} km/h (speeds strictly rising)"))
-    for i, p in enumerate(points[:-1]):
-        if p.beyond is not None:
-            errors.append(_error(i, "beyond", p.beyond, "only the last point states the rule "
+        prev = v
+    for i, (_, _, beyond) in enumerate(rows[:-1]):
+        if beyond is not None:
+            errors.append(_error(i, "beyond", beyond, "only the last point states the rule "
                                  "beyond the table (beyond: constant_power or zero)"))
-    _raise(errors)
+    return errors
+
+
+def _again(error: dict) -> dict:
+    """A line error of pydantic's, as it can be raised again."""
+    out = {"type": error["type"], "loc": tuple(error["loc"]), "input": error.get("input")}
+    if error.get("ctx"):
+        out["ctx"] = error["ctx"]
+    return out
+
+
+def _validate_table(value: Any, handler: ValidatorFunctionWrapHandler, starts: bool
+                    ) -> list[EffortPoint]:
+    """Validate the points, then the table rules; where points are bad, the rules are
+    checked on the usable rows too, so that every problem is reported at once."""
+    try:
+        points = handler(value)
+    except ValidationError as exc:
+        if not isinstance(value, list | tuple):
+            raise
+        own = exc.errors()
+        taken = {tuple(e["loc"]) for e in own}
+        extra = [e for e in _table_errors(_rows(value), starts) if e["loc"] not in taken]
+        if not extra:
+            raise
+        try:
+            again = [_again(e) for e in own]
+            ValidationError.from_exception_data("effort curve", again)
+        except (KeyError, TypeError, ValueError):
+            raise exc from None   # an error that cannot be raised again: pydantic's alone
+        _raise(again + extra)
+        raise
+    _raise(_table_errors(_rows(points), starts))
     return points
 
 
-def _check_tractive(points: list[EffortPoint]) -> list[EffortPoint]:
-    return _check_table(points, starts=True)
+def _check_tractive(value: Any, handler: ValidatorFunctionWrapHandler) -> list[EffortPoint]:
+    return _validate_table(value, handler, starts=True)
 
 
-def _check_brake(points: list[EffortPoint]) -> list[EffortPoint]:
-    return _check_table(points, starts=False)
+def _check_brake(value: Any, handler: ValidatorFunctionWrapHandler) -> list[EffortPoint]:
+    return _validate_table(value, handler, starts=False)
 
 
 #: ``train.tractive_effort_curve``: at least two points, validated as a table
 TractiveEffortCurve = Annotated[list[EffortPoint], Field(min_length=2),
-                                AfterValidator(_check_tractive)]
+                                WrapValidator(_check_tractive)]
 #: ``train.electric_brake_effort_curve``: the same, with no starting force required
 BrakeEffortCurve = Annotated[list[EffortPoint], Field(min_length=2),
-                             AfterValidator(_check_brake)]
+                             WrapValidator(_check_brake)]
 
 
 def check_train(train: Any) -> None:

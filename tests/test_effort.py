@@ -392,3 +392,16 @@ def test_bad_table_through_the_cli_is_exit_2_with_key_path_and_line(tmp_path) ->
     good = write(tmp_path, text.replace("speed_kmh: 20", "speed_kmh: 70"), "good.yaml")
     ok = CliRunner().invoke(app, ["regen", str(good)])
     assert ok.exit_code == 0, ok.output
+
+
+def test_every_problem_of_a_table_at_once() -> None:
+    """A bad point does not hide the table's other problems: the order of the usable
+    speeds is checked as well."""
+    curve = [{"speed_kmh": 3, "force_kn": 300}, {"speed_kmh": 40, "force_kn": -5},
+             {"speed_kmh": 30, "force_kn": 100, "beyond": "zero"},
+             {"speed_kmh": 80, "force_kn": "strong"}]
+    with pytest.raises(ConfigError) as info:
+        line_study(lu_with(tractive_effort_curve=curve), HILLY)
+    paths = {p.path for p in info.value.problems}
+    assert paths == {f"train.tractive_effort_curve.{k}" for k in
+                     ("0.speed_kmh", "1.force_kn", "2.speed_kmh", "2.beyond", "3.force_kn")}
