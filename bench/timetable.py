@@ -76,11 +76,8 @@ def trip_at_half_second(study, step_m: float = 5.0):
 def day_study(train: dict | None = None):
     metro = load_study(ROOT / "configs" / "example-metro.yaml")
     if train:
-        # the tables replace the preset's envelopes: remove those (None removes a key)
-        gone = ("max_traction_force_kn", "max_traction_power_kw",
-                "max_electric_brake_force_kn", "max_electric_brake_power_kw")
-        metro = study_with(metro, {**{f"train.{k}": None for k in gone},
-                                   **{f"train.{k}": v for k, v in train.items()}})
+        # a table set by a change replaces the envelope keys of the resolved study
+        metro = study_with(metro, {f"train.{k}": v for k, v in train.items()})
     day = study_with(metro, {"timetable.mode": "day"})
     return study_with(day, {"timetable.periods": [
         {**p.model_dump(exclude_none=True), "headway_s": 140.0}

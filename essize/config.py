@@ -29,7 +29,13 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from essize.effort import BrakeEffortCurve, TractiveEffortCurve, check_train, drop_replaced
+from essize.effort import (
+    REPLACES,
+    BrakeEffortCurve,
+    TractiveEffortCurve,
+    check_train,
+    drop_replaced,
+)
 from essize.errors import MISSING, ConfigError, Problem
 
 Convention = Literal["physical", "paper"]
@@ -1541,8 +1547,9 @@ def set_path(data: dict, path: tuple[str, ...], value: Any,
     numeric part indexes into a list (``timetable.periods.1.headway_s``).
 
     A key that has an alternative spelling in other units (``ALTERNATIVE_KEYS``) replaces
-    it. NumPy scalars are stored as plain Python numbers. Returns a Problem (and changes
-    nothing) if the path runs through a value that is not a mapping.
+    it, and an effort table its envelope keys (``essize.effort.REPLACES``). NumPy scalars
+    are stored as plain Python numbers. Returns a Problem (and changes nothing) if the path
+    runs through a value that is not a mapping.
     """
     node: Any = data
     for i, part in enumerate(path[:-1]):
@@ -1589,6 +1596,8 @@ def _set_last(node: Any, path: tuple[str, ...], value: Any, source: str) -> Prob
         if last in group:
             for other in group - {last}:
                 node.pop(other, None)
+    for other in REPLACES.get(last, ()):  # an effort table replaces its envelope keys
+        node.pop(other, None)
     if value is None:  # null removes the key, so that its default applies
         node.pop(last, None)
         return None

@@ -49,7 +49,8 @@ TRACTIVE_KEY = "tractive_effort_curve"
 BRAKE_KEY = "electric_brake_effort_curve"
 TRACTION_ENVELOPE_KEYS = ("max_traction_force_kn", "max_traction_power_kw")
 BRAKE_ENVELOPE_KEYS = ("max_electric_brake_force_kn", "max_electric_brake_power_kw")
-#: which train keys each curve replaces (and which replace it), for presets and --set
+#: the envelope keys each table replaces: a table given over a preset, by --set or by a
+#: change drops them (``drop_replaced``, ``essize.config.set_path``)
 REPLACES: dict[str, tuple[str, ...]] = {TRACTIVE_KEY: TRACTION_ENVELOPE_KEYS,
                                         BRAKE_KEY: BRAKE_ENVELOPE_KEYS}
 
@@ -211,16 +212,17 @@ def check_train(train: Any) -> None:
 
 
 def drop_replaced(merged: dict, given: Sequence[str]) -> dict:
-    """A preset merged with a study's train keys, without the preset's keys that a key the
-    study gives replaces: a study's table drops the preset's envelope and vice versa."""
+    """A preset merged with a study's train keys, without the preset's envelope keys where
+    the study gives the table that replaces them (and not those keys itself). The other way
+    round nothing is dropped: an envelope key over a preset's table is an error naming both
+    (a table is the whole curve; one envelope key would not be), and ``null`` for the
+    table removes it."""
     out = dict(merged)
     for key, envelope in REPLACES.items():
         if key in given:
             for k in envelope:
                 if k not in given:
                     out.pop(k, None)
-        elif any(k in given for k in envelope):
-            out.pop(key, None)
     return out
 
 

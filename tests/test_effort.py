@@ -366,16 +366,25 @@ def test_table_and_envelope_both_given_is_an_error_naming_both(key: str, envelop
     assert "not both" in expected
 
 
-def test_study_envelope_on_a_table_drops_the_table() -> None:
-    """A study's envelope key over a train with a table: the study's wins (as a preset's
-    envelope gives way to a study's table)."""
-    merged = effort.drop_replaced({"tractive_effort_curve": GOOD, "max_speed_kmh": 80,
-                                   "max_traction_force_kn": 300.0}, ["max_traction_force_kn"])
-    assert "tractive_effort_curve" not in merged
-    assert merged["max_traction_force_kn"] == 300.0
+def test_table_set_by_a_change_replaces_the_envelope_not_the_other_way() -> None:
+    """A table given by --set or a change replaces the envelope keys of a resolved study
+    (as a study's table replaces a preset's); an envelope key set over a table is the
+    error naming both, since one envelope key is not a whole curve."""
+    base = line_study(LU_PRESET, HILLY)
+    assert base.train.max_traction_force_kn == 380
+    tabled = study_with(base, {"train.tractive_effort_curve": GOOD})
+    assert tabled.train.max_traction_force_kn is None
+    assert tabled.train.max_traction_power_kw is None
+    assert tabled.train.max_electric_brake_force_kn == 258.4   # the brake's untouched
+    with pytest.raises(ConfigError) as info:
+        study_with(tabled, {"train.max_traction_force_kn": 300.0})
+    assert "not both" in problem_at(info.value, "train.tractive_effort_curve").expected
     merged = effort.drop_replaced({"tractive_effort_curve": GOOD, "max_traction_force_kn": 1,
                                    "max_traction_power_kw": 2}, ["tractive_effort_curve"])
     assert set(merged) == {"tractive_effort_curve"}
+    kept = effort.drop_replaced({"tractive_effort_curve": GOOD, "max_traction_force_kn": 1},
+                                ["max_traction_force_kn"])
+    assert set(kept) == {"tractive_effort_curve", "max_traction_force_kn"}
 
 
 def test_bad_table_through_the_cli_is_exit_2_with_key_path_and_line(tmp_path) -> None:
