@@ -81,10 +81,11 @@ class Runs:
     Grid values: ``s_m`` distance from the departure stop [m], ``km`` chainage [km],
     ``t_s`` time since departure [s], ``v_mps``, ``limit_mps`` (the limit the run obeys).
     Step values (N per lane, between grid points): ``force_n`` tractive force at the wheels,
-    ``f_elec_n`` the part the drive takes (traction, or electric braking up to its envelope),
-    ``f_max_n`` the traction envelope at the step's start speed, ``e_mech_j`` wheel work,
-    ``e_elec_j`` pantograph energy (physical convention, auxiliaries included),
-    ``e_fric_j`` friction-brake work (<= 0), ``coasting`` (bool). Per lane: masses,
+    ``f_elec_n`` the part the drive takes (traction, or electric braking up to its envelope
+    or table), ``f_max_n`` the traction envelope or table at the step's start speed,
+    ``e_mech_j`` wheel work, ``e_elec_j`` pantograph energy (physical convention,
+    auxiliaries included), ``e_fric_j`` friction-brake work (<= 0), ``coasting`` (bool).
+    Per lane: masses,
     ``coast_from_mps`` (coasting speed, inf = none) and ``coast_at_m`` (coasting point from
     the departure stop found for a target run time, inf = none).
     """
