@@ -85,9 +85,8 @@ class Runs:
     or table), ``f_max_n`` the traction envelope or table at the step's start speed,
     ``e_mech_j`` wheel work, ``e_elec_j`` pantograph energy (physical convention,
     auxiliaries included), ``e_fric_j`` friction-brake work (<= 0), ``coasting`` (bool).
-    Per lane: masses,
-    ``coast_from_mps`` (coasting speed, inf = none) and ``coast_at_m`` (coasting point from
-    the departure stop found for a target run time, inf = none).
+    Per lane: masses, ``coast_from_mps`` (coasting speed, inf = none) and ``coast_at_m``
+    (coasting point from the departure stop found for a target run time, inf = none).
     """
 
     lanes: tuple[Lane, ...]
