@@ -22,6 +22,7 @@ from common import best_of, machine, pin_one_thread
 
 pin_one_thread()
 
+import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -85,13 +86,15 @@ def day_study(train: dict | None = None):
 
 
 def interleaved(fns: tuple, repeat: int) -> tuple[list[float], list[object]]:
-    """Best wall times of calls taken in turn (so that a load on a shared machine hits all
-    alike) [s], and the last results."""
+    """Best CPU times of this process for calls taken in turn [s] (so that other load on a
+    shared machine hits all alike, and waiting for a core is not counted), and the last
+    results."""
     best, out = [float("inf")] * len(fns), [None] * len(fns)
     for _ in range(repeat):
         for k, fn in enumerate(fns):
-            t, out[k] = best_of(fn, 1)
-            best[k] = min(best[k], t)
+            t0 = time.process_time()
+            out[k] = fn()
+            best[k] = min(best[k], time.process_time() - t0)
     return best, out
 
 
@@ -101,9 +104,9 @@ def curves() -> None:
     s_env, s_tab = twenty_station_study(), twenty_station_study(LU_TABLES)
     assert s_tab.train.max_traction_force_kn is None  # the tables replaced the envelopes
     (t_e, t_c), ((_, tr, _), (_, tr_c, _)) = interleaved(
-        (lambda: trip_at_half_second(s_env), lambda: trip_at_half_second(s_tab)), 10)
-    print(f"curve-defined train (LU envelopes as tables every 1 km/h), timed in turn with "
-          f"the envelope's:\n  20-station trip {t_c * 1e3:.1f} vs {t_e * 1e3:.1f} ms "
+        (lambda: trip_at_half_second(s_env), lambda: trip_at_half_second(s_tab)), 20)
+    print(f"curve-defined train (LU envelopes as tables every 1 km/h), CPU times in turn "
+          f"with the envelope's:\n  20-station trip {t_c * 1e3:.1f} vs {t_e * 1e3:.1f} ms "
           f"({(t_c / t_e - 1) * 100:+.1f} %); aim within 10 %")
     e_c, e = tr_c.e_elec_j[-1] / 3.6e6, tr.e_elec_j[-1] / 3.6e6
     print(f"  trip time {tr_c.duration_s:.2f} vs {tr.duration_s:.2f} s "
@@ -111,7 +114,7 @@ def curves() -> None:
           f"{e:.3f} kWh ({(e_c / e - 1) * 100:+.3f} %)")
     d_env, d_tab = day_study(), day_study(LU_TABLES)
     (t_de, t_dc), (r_e, r_c) = interleaved((lambda: timetable(d_env),
-                                            lambda: timetable(d_tab)), 3)
+                                            lambda: timetable(d_tab)), 5)
     fe, fc = r_e.fleets["day"], r_c.fleets["day"]
     run_e, run_c = r_e.runs.run_time_s.sum(), r_c.runs.run_time_s.sum()
     print(f"  whole service day {t_dc:.2f} vs {t_de:.2f} s ({(t_dc / t_de - 1) * 100:+.1f} %); "
