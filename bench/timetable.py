@@ -10,10 +10,11 @@
 3. Accuracy of the default 5 m position step against 1 m on the trip (run time, energies).
 4. The same trip and day with a curve-defined train (issue #14): LU 2009 Stock with its
    traction and electric-brake envelopes given as effort tables sampled every 1 km/h
-   (``essize.effort.sample_envelope``). Aim: wall times within 10 % of the envelope's;
+   (``essize.effort.sample_envelope``). Aim: CPU times within 10 % of the envelope's;
    the trip's run time and energies agree with the envelope's.
 
-Prints best-of-N wall times. Pins BLAS/OpenMP to one thread so that "one core" holds.
+Prints best-of-N wall times (part 4: CPU times of the process, taken in turn). Pins
+BLAS/OpenMP to one thread so that "one core" holds.
 """
 
 from __future__ import annotations
