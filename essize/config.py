@@ -1596,8 +1596,8 @@ def _set_last(node: Any, path: tuple[str, ...], value: Any, source: str) -> Prob
         if last in group:
             for other in group - {last}:
                 node.pop(other, None)
-    for other in REPLACES.get(last, ()):  # an effort table replaces its envelope keys
-        node.pop(other, None)
+    for other in REPLACES.get(last, ()) if value is not None else ():
+        node.pop(other, None)  # an effort table replaces its envelope keys
     if value is None:  # null removes the key, so that its default applies
         node.pop(last, None)
         return None

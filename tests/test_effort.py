@@ -379,6 +379,12 @@ def test_table_set_by_a_change_replaces_the_envelope_not_the_other_way() -> None
     with pytest.raises(ConfigError) as info:
         study_with(tabled, {"train.max_traction_force_kn": 300.0})
     assert "not both" in problem_at(info.value, "train.tractive_effort_curve").expected
+    # null removes the table alone; the envelope then comes back by a change of its own
+    back = study_with(tabled, {"train.tractive_effort_curve": None,
+                               "train.max_traction_force_kn": 380.0,
+                               "train.max_traction_power_kw": 1800.0})
+    assert back.train == base.train
+    assert study_with(base, {"train.tractive_effort_curve": None}).train == base.train
     merged = effort.drop_replaced({"tractive_effort_curve": GOOD, "max_traction_force_kn": 1,
                                    "max_traction_power_kw": 2}, ["tractive_effort_curve"])
     assert set(merged) == {"tractive_effort_curve"}
