@@ -17,6 +17,7 @@ from essize.config.reading import ASCII_INDEX, current_limit, parse_yaml_value, 
 from essize.config.scenarios import Scenario
 from essize.config.study import Study
 from essize.config.validation import problems_from_validation
+from essize.effort import REPLACES
 from essize.errors import MISSING, ConfigError, Problem
 
 
@@ -66,8 +67,9 @@ def set_path(data: dict, path: tuple[str, ...], value: Any,
     numeric part indexes into a list (``timetable.periods.1.headway_s``).
 
     A key that has an alternative spelling in other units (``ALTERNATIVE_KEYS``) replaces
-    it. NumPy scalars are stored as plain Python numbers. Returns a Problem (and changes
-    nothing) if the path runs through a value that is not a mapping.
+    it, and an effort table its envelope keys (``essize.effort.REPLACES``). NumPy scalars
+    are stored as plain Python numbers. Returns a Problem (and changes nothing) if the path
+    runs through a value that is not a mapping.
     """
     node: Any = data
     for i, part in enumerate(path[:-1]):
@@ -114,6 +116,8 @@ def _set_last(node: Any, path: tuple[str, ...], value: Any, source: str) -> Prob
         if last in group:
             for other in group - {last}:
                 node.pop(other, None)
+    for other in REPLACES.get(last, ()) if value is not None else ():
+        node.pop(other, None)  # an effort table replaces its envelope keys
     if value is None:  # null removes the key, so that its default applies
         node.pop(last, None)
         return None

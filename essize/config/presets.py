@@ -7,6 +7,7 @@ from pathlib import Path
 
 from essize.config.base import ALTERNATIVE_KEYS
 from essize.config.reading import read_yaml
+from essize.effort import drop_replaced
 from essize.errors import ConfigError, Problem
 
 
@@ -73,6 +74,7 @@ def resolve_presets(data: dict) -> dict:
                                    + ", ".join(names))])
     preset, _ = read_yaml(data_dir() / "trains" / f"{name}.yaml")
     merged = {**preset, **{k: v for k, v in train.items() if k != "preset"}}
+    merged = drop_replaced(merged, list(train))  # a study's effort table drops the envelope
     for group in ALTERNATIVE_KEYS:  # the study's spelling of a quantity wins
         given = group & set(train)
         if given:
