@@ -344,6 +344,8 @@ def _child(args: list[str], cwd: Path, write_fd: int) -> None:
     """In the forked child: cap, run, send the Outcome, exit without pytest's cleanup."""
     code = 0
     try:
+        os.setpgid(0, 0)              # its own group: the parent kills it and any children
+        os.environ["ESSIZE_WORKERS"] = "1"   # no worker pool (see essize.workers)
         os.chdir(cwd)
         resource.setrlimit(resource.RLIMIT_AS, (MEMORY_CAP_BYTES, MEMORY_CAP_BYTES))
         from typer.testing import CliRunner
@@ -391,7 +393,10 @@ def run_capped(args: list[str], cwd: Path, seconds: float) -> Outcome:
             left = seconds - (time.monotonic() - start)
             if left <= 0:
                 killed = "time cap"
-                os.kill(pid, signal.SIGKILL)
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(pid, signal.SIGKILL)
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGKILL)
                 break
             ready, _, _ = select.select([pipe], [], [], left)
             if ready:

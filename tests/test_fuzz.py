@@ -51,6 +51,7 @@ from tests.fuzz_strategies import (
 
 EXAMPLES_ENV = "ESSIZE_FUZZ_EXAMPLES"
 COLLECT_ENV = "ESSIZE_FUZZ_COLLECT"
+SIZES_ENV = "ESSIZE_FUZZ_SIZES"
 STUDY_FILE = "study.yaml"
 VALIDATE_CAP_S = 20.0
 COMMAND_CAP_S = 30.0
@@ -66,6 +67,24 @@ CASES: dict[str, tuple[list[str], set[str], int]] = {
 BLOCKS = ("name", "description", "train", "environment", "run", "line", "timetable",
           "supply", "scenarios", "sizing", "network", "report", "study")
 TEXTS = bundled_studies()
+
+# D5 (issue #13): the keys that size a command's arrays and loops (steps, headways, times,
+# distances, speeds and masses); far out, validate accepts them and a command allocates
+# past its memory cap or runs past its time cap. Their extreme and scaled values are drawn
+# once validate has their limits (found by the probes below) or with ESSIZE_FUZZ_SIZES=1
+SIZE_KEYS = frozenset({"time_step_s", "position_step_m", "headway_s", "turnaround_s",
+                       "dwell_s", "t_o_s", "t_c_s", "t_d_s", "t_s_s", "km", "from_km",
+                       "to_km", "v_max_mps", "v_max_kmh", "mass_t"})
+SIZE_PROBES = (("init-template", "timetable.time_step_s=1e-6"),
+               ("init-template", "driving.position_step_m=1e-6"),
+               ("init-template", "timetable.periods.0.headway_s=1e9"),
+               ("init-template", "timetable.turnaround_s=1e9"),
+               ("init-template", "line.dwell_s=1e9"),
+               ("paper-case", "run.t_s_s=1e9"),
+               ("paper-case", "run.v_max_mps=1e300"))
+# refusals a command makes from its runs (validate checks a study without running it): a
+# headway shorter than the dwell and run times allow
+RUN_TIME_REFUSALS = ("the shortest headway the dwell and run times allow",)
 
 
 def _examples(default: int) -> int:
@@ -192,7 +211,9 @@ def check_command(outcome: Outcome, folder: Path, may_write: set[str],
     if outcome.exit_code == 2:
         if not _keyed_error(outcome.stderr):
             broken.append(f"exit 2 without a keyed message: {outcome.stderr.strip()[:300]!r}")
-        if accepted is not None and name in accepted:
+        if (accepted is not None and name in accepted
+                and (os.environ.get(COLLECT_ENV)
+                     or not any(words in outcome.stderr for words in RUN_TIME_REFUSALS))):
             broken.append(f"validate accepted the study for {name}, {name} refused it: "
                           f"{outcome.stderr.strip()[:300]!r}")
     elif outcome.exit_code == 1:
@@ -237,9 +258,10 @@ def fuzz_one(study: str, mutations: list[Mutation], doc: Any) -> None:
 
 
 @pytest.fixture(scope="module")
-def warm() -> None:
+def warm() -> bool:
     """Every case run once in pytest's process: the modules and presets a command loads on
-    first use are then in each forked child already (a cold child takes seconds)."""
+    first use are then in each forked child already (a cold child takes seconds). Returns
+    whether the size keys are drawn (:func:`draw_sizes`)."""
     from typer.testing import CliRunner
 
     from essize.cli import app
@@ -254,16 +276,42 @@ def warm() -> None:
                     CliRunner().invoke(app, args)
         finally:
             os.chdir(here)
+    return draw_sizes()
+
+
+def _validate_has_size_limits() -> bool:
+    """Whether validate refuses every SIZE_PROBES override (D5's limits are in)."""
+    from typer.testing import CliRunner
+
+    from essize.cli import app
+
+    with tempfile.TemporaryDirectory(prefix="essize-fuzz-probe-") as tmp:
+        for study, override in SIZE_PROBES:
+            path = Path(tmp) / f"{study}.yaml"
+            path.write_text(TEXTS[study], encoding="utf-8")
+            if CliRunner().invoke(app, ["validate", str(path), "--set", override]).exit_code != 2:
+                return False
+    return True
+
+
+def draw_sizes() -> bool:
+    raw = os.environ.get(SIZES_ENV, "").strip()
+    return raw not in ("0", "") if raw else _validate_has_size_limits()
+
+
+def _spare_sizes(kind: str, path: tuple[Any, ...]) -> bool:
+    return kind in ("extreme_number", "scale_number") and bool(path) and path[-1] in SIZE_KEYS
 
 
 def _make_test(study: str):
     @_settings(CASES[study][2])
     @given(data=st.data())
-    def test(warm: None, data: st.DataObject) -> None:
+    def test(warm: bool, data: st.DataObject) -> None:
         doc = load_plain(TEXTS[study])
         mutations = []
+        spare = None if warm else _spare_sizes
         for _ in range(data.draw(st.integers(1, MAX_MUTATIONS), label="how many")):
-            mutation = data.draw(draw_mutation(doc))
+            mutation = data.draw(draw_mutation(doc, spare=spare))
             mutations.append(mutation)
             doc = apply(doc, mutation)
         fuzz_one(study, mutations, doc)
@@ -277,7 +325,7 @@ test_fuzz_init_template = _make_test("init-template")
 test_fuzz_example_metro = _make_test("example-metro")
 
 
-def test_the_bundled_studies_hold_the_property(warm: None) -> None:
+def test_the_bundled_studies_hold_the_property(warm: bool) -> None:
     """Unmutated, every case passes (the fuzz starts from good studies)."""
     for study in CASES:
         fuzz_one(study, [], load_plain(TEXTS[study]))
