@@ -366,7 +366,8 @@ def _child(args: list[str], cwd: Path, write_fd: int) -> None:
             outcome.traceback = "".join(traceback.format_exception(*result.exc_info))[-4000:]
         outcome.warnings = sorted({f"{w.category.__name__}: {w.message}" for w in caught})
         data = pickle.dumps(outcome)
-        with os.fdopen(write_fd, "wb") as pipe:
+        with os.fdopen(write_fd, "wb") as pipe:          # its length first: a process the
+            pipe.write(len(data).to_bytes(8, "little"))  # child forked holds the pipe open
             pipe.write(data)
     except BaseException:                                  # report it all
         code = 3
@@ -386,10 +387,10 @@ def run_capped(args: list[str], cwd: Path, seconds: float) -> Outcome:
         os.close(read_fd)
         _child(args, cwd, write_fd)
     os.close(write_fd)
-    chunks: list[bytes] = []
+    buffer = b""
     killed = None
     with os.fdopen(read_fd, "rb") as pipe:
-        while True:
+        while len(buffer) < 8 or len(buffer) < 8 + int.from_bytes(buffer[:8], "little"):
             left = seconds - (time.monotonic() - start)
             if left <= 0:
                 killed = "time cap"
@@ -403,14 +404,17 @@ def run_capped(args: list[str], cwd: Path, seconds: float) -> Outcome:
                 chunk = os.read(pipe.fileno(), 1 << 20)
                 if not chunk:
                     break
-                chunks.append(chunk)
+                buffer += chunk
+    os.waitid(os.P_PID, pid, os.WEXITED | os.WNOWAIT)    # exited, its pid still held:
+    with contextlib.suppress(ProcessLookupError):        # then what it left running in
+        os.killpg(pid, signal.SIGKILL)                   # its group, then reap it
     _, status = os.waitpid(pid, 0)
     elapsed = time.monotonic() - start
     if killed is None and os.WIFSIGNALED(status):
         killed = f"signal {os.WTERMSIG(status)}"
-    if killed is None and chunks:
+    if killed is None and len(buffer) > 8:
         try:
-            outcome = pickle.loads(b"".join(chunks))
+            outcome = pickle.loads(buffer[8:])
             outcome.seconds = elapsed
             return outcome
         except Exception:                                  # a torn pipe
