@@ -174,7 +174,8 @@ def os_error_message(exc: OSError) -> str:
 def errors_to_exit(*given: Path | None) -> Iterator[None]:
     """Map essize errors to a one-line (or one-list) message and an exit code; any
     ``OSError`` to ``cannot OPERATION PATH: REASON``, exit 2 when the path is one of
-    ``given`` (the paths the user named) and 1 otherwise."""
+    ``given`` (the paths the user named) and 1 otherwise; a ``MemoryError`` to ``out of
+    memory``, exit 1."""
     try:
         yield
     except OSError as exc:
@@ -193,6 +194,16 @@ def errors_to_exit(*given: Path | None) -> Iterator[None]:
         if _state["debug"]:
             raise
         err.print(f"[bold red]solver error:[/] {escape(str(exc))}")
+        raise typer.Exit(1) from None
+    except MemoryError as exc:
+        # a study too large for this process (numpy: "Unable to allocate 745. GiB for an
+        # array ..."): a message, not a traceback
+        if _state["debug"]:
+            raise
+        detail = f": {exc}" if str(exc) else ""
+        err.print(f"[bold red]error:[/] out of memory{escape(detail)} (the study needs more "
+                  "memory than this process may use: check its steps, headways, times and "
+                  "distances)")
         raise typer.Exit(1) from None
     except EssizeError as exc:  # pragma: no cover - every error has a subclass above
         if _state["debug"]:

@@ -1,7 +1,8 @@
 """Faults of issue #13 (hardening), one regression test per defect, named after it:
 D1 (sweep resume on a hash that looks like a number), D6 (a non-finite regen result),
 D8 (unwritable outputs, checked before computing), D9-D11 (the atomic writes), D12
-(compare on a corrupt run folder), and the top-level OSError guard of the CLI."""
+(compare on a corrupt run folder), the top-level OSError guard of the CLI, and D5's out of
+memory as a message (found by tests/test_fuzz.py)."""
 
 from __future__ import annotations
 
@@ -456,3 +457,48 @@ def test_check_replaceable_accepts_new_empty_and_earlier_reports(tmp_path: Path)
     (tmp_path / "other" / "a.txt").write_text("", encoding="utf-8")
     with pytest.raises(ConfigError, match="1 other entry"):
         check_replaceable(tmp_path / "other", "--out", "manifest.json")
+
+
+# --------------------------------------------------------------------------------------
+# D5 (found by the fuzz test): a study too large for the process (timetable.time_step_s =
+# 1e-6, run.t_s_s = 1e9, ...) ran into numpy's MemoryError, printed as a traceback; now
+# "error: out of memory ...", exit 1, nothing written (validate's limits are the other half)
+
+
+def _numpy_memory_error(*_a: Any, **_k: Any) -> None:
+    import numpy as np
+
+    np.zeros(1 << 55)                      # numpy: "Unable to allocate 256. PiB ..."
+
+
+@pytest.mark.parametrize(("module", "name", "command"), [
+    ("essize.regen", "regen", ("regen", "--csv", "OUT/s.csv")),
+    ("essize.timetable", "timetable", ("timetable", "STUDY", "--out", "OUT/tt")),
+])
+def test_d5_out_of_memory_is_a_message_not_a_traceback(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, module: str, name: str,
+        command: tuple[str, ...]) -> None:
+    import importlib
+
+    study = tmp_path / "t.yaml"
+    study.write_text(TEMPLATE, encoding="utf-8")
+    out = tmp_path / "out"
+    out.mkdir()
+    monkeypatch.setattr(importlib.import_module(module), name, _numpy_memory_error)
+    args = [str(study) if a == "STUDY" else a.replace("OUT", str(out)) for a in command]
+    result = invoke(*args)
+    assert result.exit_code == 1, result.output
+    no_traceback(result)
+    flat = " ".join(result.output.split())
+    assert "error: out of memory: Unable to allocate" in flat, flat
+    assert "check its steps, headways, times and distances" in flat, flat
+    assert list(out.iterdir()) == []
+
+
+def test_d5_out_of_memory_with_debug_keeps_the_traceback(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    import essize.regen
+
+    monkeypatch.setattr(essize.regen, "regen", _numpy_memory_error)
+    result = invoke("--debug", "regen")
+    assert isinstance(result.exception, MemoryError), result.output
