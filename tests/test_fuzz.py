@@ -20,6 +20,10 @@ A bounded number of examples in the normal suite (derandomized, the same every r
 ``ESSIZE_FUZZ_EXAMPLES=2000`` runs that many per study (random, with hypothesis' database
 for replay). ``ESSIZE_FUZZ_COLLECT=FILE`` records each failing example as a JSON line in
 FILE and goes on instead of failing (to gather the distinct failures of a long run).
+The extreme and scaled values of the keys that size a command's work (SIZE_KEYS: steps,
+headways, times, distances) are drawn once validate refuses the SIZE_PROBES (issue #13 D5,
+its limits), or with ``ESSIZE_FUZZ_SIZES=1`` (``0``: never); before the limits, those make a
+command allocate past its memory cap.
 """
 
 from __future__ import annotations
