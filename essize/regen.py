@@ -497,9 +497,9 @@ def _regen(study: Study, run: Run, convention: Convention, time_step_s: float | 
 
 
 def _check_finite(result: RegenResult) -> None:
-    """ModelError if the run's figures are not finite (inputs such as train.mass_t = 1e308
-    or run.v_max_mps = 1e200 overflow double precision): nothing non-finite is reported
-    or written."""
+    """ModelError if the run's figures are not finite (inputs such as train.mass_t = 1e308,
+    run.v_max_mps = 1e200 or train.inverter_efficiency = 5e-324 overflow double precision):
+    nothing non-finite is reported or written."""
     figures = {"regenerated_kwh": result.regenerated_kwh, "drawn_kwh": result.drawn_kwh,
                "friction_kwh": result.friction_kwh, "distance_m": result.distance_m,
                **{f"{k}.energy_kwh": p.energy_kwh for k, p in result.phases.items()},
@@ -511,8 +511,9 @@ def _check_finite(result: RegenResult) -> None:
     if bad:
         raise ModelError(
             "the run's results are not finite numbers (" + ", ".join(bad[:6])
-            + (", ..." if len(bad) > 6 else "") + "): an input is too large for double "
-            "precision (check train.mass_t, run.v_max_mps and the run: times)")
+            + (", ..." if len(bad) > 6 else "") + "): an input is too large (or an "
+            "efficiency too small) for double precision (check train.mass_t, run.v_max_mps, "
+            "the run: times and the train's efficiencies)")
 
 
 def eq24_electrical_power(t_s: ArrayLike, K1: float, K_ae: float, M: float, V_max: float,

@@ -168,6 +168,22 @@ def test_d6_regen_with_an_overflowing_input_writes_nothing(tmp_path: Path,
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("override", ["train.inverter_efficiency=5e-324",
+                                      "train.motor_efficiency=1e-320"])
+def test_d6_regen_with_a_vanishing_efficiency_names_the_efficiencies(
+        tmp_path: Path, override: str) -> None:
+    """Found by the fuzz test: the message blamed only mass, speed and times. Either
+    validate's limits refuse the efficiency by its key, or the model error names it."""
+    csv = tmp_path / "s.csv"
+    result = invoke("regen", "--set", override, "--csv", csv)
+    assert result.exit_code == 2, result.output
+    no_traceback(result)
+    flat = " ".join(result.output.split())
+    key = override.split("=")[0]
+    assert f"{key} = " in flat or "the train's efficiencies" in flat, flat
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_d6_regen_library_raises_model_error() -> None:
     from essize.config import default_study_path, load_study
     from essize.errors import ModelError
