@@ -360,7 +360,7 @@ def test_the_property_can_fail(tmp_path: Path) -> None:
 def test_the_caps_stop_a_runaway_and_a_memory_hog(tmp_path: Path,
                                                   monkeypatch: pytest.MonkeyPatch) -> None:
     """The child (forked after the monkeypatch) is killed at its time cap, and an
-    allocation past its memory cap fails there, not in pytest."""
+    allocation past its memory cap fails there (a MemoryError), not in pytest."""
     import essize.regen
 
     monkeypatch.setattr(essize.regen, "regen", lambda *a, **k: time.sleep(60))
@@ -369,6 +369,6 @@ def test_the_caps_stop_a_runaway_and_a_memory_hog(tmp_path: Path,
     assert check_command(slow, tmp_path, set(), None)
     monkeypatch.setattr(essize.regen, "regen", lambda *a, **k: bytearray(3 * 1024 ** 3))
     hog = run_capped(["regen", "--json"], tmp_path, COMMAND_CAP_S)
-    assert hog.exception is not None, hog.brief()
-    assert "MemoryError" in hog.exception, hog.brief()
-    assert check_command(hog, tmp_path, set(), None)
+    assert hog.exit_code == 1, hog.brief()                # the CLI's out-of-memory message
+    assert "error: out of memory" in hog.stderr, hog.brief()
+    assert check_command(hog, tmp_path, set(), None)      # and still a broken property
