@@ -86,9 +86,6 @@ SIZE_PROBES = (("init-template", "timetable.time_step_s=1e-6"),
                ("init-template", "line.dwell_s=1e9"),
                ("paper-case", "run.t_s_s=1e9"),
                ("paper-case", "run.v_max_mps=1e300"))
-# refusals a command makes from its runs (validate checks a study without running it): a
-# headway shorter than the dwell and run times allow
-RUN_TIME_REFUSALS = ("the shortest headway the dwell and run times allow",)
 
 
 def _examples(default: int) -> int:
@@ -215,9 +212,7 @@ def check_command(outcome: Outcome, folder: Path, may_write: set[str],
     if outcome.exit_code == 2:
         if not _keyed_error(outcome.stderr):
             broken.append(f"exit 2 without a keyed message: {outcome.stderr.strip()[:300]!r}")
-        if (accepted is not None and name in accepted
-                and (os.environ.get(COLLECT_ENV)
-                     or not any(words in outcome.stderr for words in RUN_TIME_REFUSALS))):
+        if accepted is not None and name in accepted:   # validate runs the cheap stages
             broken.append(f"validate accepted the study for {name}, {name} refused it: "
                           f"{outcome.stderr.strip()[:300]!r}")
     elif outcome.exit_code == 1:
