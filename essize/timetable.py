@@ -408,8 +408,8 @@ def _check_finite_runs(runs: Runs) -> None:
     if bad:
         raise ConfigError([Problem("train", MISSING, (
             f"a train whose runs are finite numbers; its {', '.join(bad)} are not: an input "
-            "is too large (or small) for double precision (check train.mass_t and the "
-            "train's forces, powers and resistance)"))])
+            "is too large (or small) for double precision (check train.mass_t, the "
+            "efficiencies and the train's forces, powers and resistance)"))])
 
 
 def timetable(study: Study) -> TimetableResult:
