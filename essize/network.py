@@ -47,10 +47,12 @@ out). Converged when a step's largest voltage update is below ``tol_v``; otherwi
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from essize import _netkernel
 from essize.chains import Chains
 from essize.chains import subset as _subset_chains
 from essize.config import Rectifier, RectifierRating, Study, SubstationSite
@@ -861,6 +863,18 @@ def _solve_chunk(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.nd
     reverses the previous one) and keeps voltages positive. Converged when the largest
     update of a step is below ``tol_v``, or every node's current balances to ``TOL_A``.
     """
+    if not dense and _use_kernel():
+        return _solve_chunk_compiled(model, x, track, p, tol_v, max_iter, offset, t_s, caps,
+                                     v0, clip)
+    return _solve_chunk_numpy(model, x, track, p, tol_v, max_iter, offset, t_s, caps,
+                              dense, v0, clip)
+
+
+def _solve_chunk_numpy(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
+                       tol_v: float, max_iter: int, offset: int, t_s: np.ndarray | None,
+                       caps: np.ndarray | None, dense: bool, v0: np.ndarray | None,
+                       clip: bool) -> NetworkResult:
+    """The batched NumPy iteration of :func:`_solve_chunk` (the reference)."""
     n_steps, n_tr = x.shape
     n_sub = model.n_bond
     n = n_sub + n_tr
@@ -945,6 +959,93 @@ def _solve_chunk(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.nd
         if len(drew):
             again(drew, v[drew], True)
     return _results(model, ops, v, p, iterations, caps)
+
+
+_KERNEL = [True]   # the compiled per-step Newton (essize._netkernel) where numba is there
+
+
+def _use_kernel() -> bool:
+    return _netkernel.AVAILABLE and _KERNEL[0]
+
+
+@contextmanager
+def reference_path():
+    """Within this block, the network is solved by the batched NumPy iteration (the
+    reference the compiled kernel is tested against) even where numba is installed."""
+    before = _KERNEL[0]
+    _KERNEL[0] = False
+    try:
+        yield
+    finally:
+        _KERNEL[0] = before
+
+
+@dataclass(frozen=True)
+class _KnownLosses:
+    """Conductor losses per step computed by the kernel, in the place of the operators'
+    ``losses`` for :func:`_results`."""
+
+    p_loss_w: np.ndarray
+
+    def losses(self, v: np.ndarray) -> np.ndarray:
+        return self.p_loss_w
+
+
+def _kernel_model(model: NetworkModel) -> tuple:
+    """The model's arrays and constants as the kernel takes them (essize._netkernel)."""
+    bond_x = model.bond_x_m
+    order_b = np.argsort(bond_x, kind="stable")
+    ess = model.ess
+    empty = np.zeros(0)
+    e_ch, e_dis, e_droop = ((empty,) * 3 if ess is None
+                            else (ess.v_ch.astype(float), ess.v_dis.astype(float),
+                                  ess.droop_ohm.astype(float)))
+    consts = np.array([KINK_V, REGULARISE_S, LOCAL_V, TOL_A, CHOPPER_S, MAX_STEP_V,
+                       MIN_SPACING_M, 1.0 / (model.r_track_ohm_per_m * MIN_SPACING_M)])
+    f = np.ascontiguousarray
+    return (f(bond_x[order_b], dtype=float), f(order_b, dtype=np.int64),
+            int(np.flatnonzero(order_b == 0)[0]), len(model.x_m), model.n_ess,
+            f(model.u0_v, dtype=float), f(model.r_ohm, dtype=float),
+            f(model.inv_on_v, dtype=float), f(model.inv_max_w, dtype=float),
+            f(model.inv_droop_ohm, dtype=float), f(e_ch), f(e_dis), f(e_droop),
+            float(model.r_track_ohm_per_m), float(model.u_regen_max_v),
+            float(model.u_full_v), float(model.u_zero_v), consts)
+
+
+def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
+                          p: np.ndarray, tol_v: float, max_iter: int, offset: int,
+                          t_s: np.ndarray | None, caps: np.ndarray | None,
+                          v0: np.ndarray | None, clip: bool) -> NetworkResult:
+    """:func:`_solve_chunk` by the compiled per-step kernel (:mod:`essize._netkernel`):
+    the same iteration step by step, the same results to rounding."""
+    n_steps, n_tr = x.shape
+    n = model.n_bond + n_tr
+    floats, level = _floating(model, p, caps)
+    lev = np.full(n_steps, np.nan)
+    lev[floats] = level
+    v = (_start(model, n_steps, n) if v0 is None
+         else np.array(v0, dtype=float, order="C", copy=True))
+    n_e = model.n_ess
+    if caps is None:
+        caps_k = np.zeros((n_steps, n_e, 2))
+        if n_e:
+            caps_k[:] = model.ess.p_max_w[None, :, None]
+    else:
+        caps_k = np.ascontiguousarray(np.broadcast_to(caps, (n_steps, n_e, 2)), dtype=float)
+    iterations = np.zeros(n_steps, dtype=np.int64)
+    status = np.zeros(n_steps, dtype=np.int64)
+    losses = np.zeros(n_steps)
+    xb, order_b, rank0, n_s, n_e, *rest, consts = _kernel_model(model)
+    cold = _start(model, 1, n)[0]
+    _netkernel.solve_steps(np.ascontiguousarray(x, dtype=float),
+                           np.ascontiguousarray(track, dtype=np.int64),
+                           np.ascontiguousarray(p, dtype=float), v, v0 is not None, lev,
+                           caps_k, bool(clip), cold, xb, order_b, rank0, n_s, n_e, *rest,
+                           consts, float(tol_v), int(max_iter), iterations, status, losses)
+    failed = np.flatnonzero(status != 0)
+    if len(failed):
+        _not_converged(offset, int(failed[0]), t_s, max_iter)
+    return _results(model, _KnownLosses(losses), v, p, iterations.astype(int), caps)
 
 
 def _floating(model: NetworkModel, p: np.ndarray, caps: np.ndarray | None

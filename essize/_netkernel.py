@@ -1,0 +1,581 @@
+"""The network's Newton iteration compiled per time step (numba), the fast path of
+:func:`essize.network._solve_chunk`; the batched NumPy code there stays the reference the
+tests compare against (``network.reference_path()``).
+
+Why compiled, and why numba: one step of a 40-node two-chain network is a few hundred
+floating-point operations per Newton iteration (the device laws, L V, a Thomas sweep along
+each path of trains, a tridiagonal solve on the bonded nodes), so a batched NumPy iteration
+spends its time in array dispatch, padding and masks, not in the arithmetic, and that cost
+does not grow with the number of trains. A loop over the steps in compiled code does only
+the arithmetic of each step, its chains unpadded. numba compiles that loop from Python
+source (no C toolchain on the user's machine, wheels for Python 3.11 on PyPI), is widely
+used in scientific Python, and caches the machine code on disk (``cache=True``): the first
+call in a fresh environment compiles for about 10-20 s (measured in the README's benchmark
+section), later processes load it in well under a second.
+
+The iteration is the one of :func:`essize.network._solve_chunk`, law by law and decision by
+decision (same device laws and slopes, the same trust region, corner stops, balance test,
+warm-start fallback and two chopper passes), so its results equal the reference's to
+rounding (the tests compare to 1e-9 V). What differs is only how the linear system
+(L + diag(d)) dv = r is solved: the trains of each path between two consecutive bonded
+nodes are eliminated by the Thomas algorithm (as :mod:`essize.chains` does), and the
+reduced system on the bonded nodes, which couples only neighbours in chainage order (each
+path joins two consecutive bonded nodes), is tridiagonal in that order and solved by a
+second Thomas sweep instead of a dense LU (G. H. Golub, C. F. Van Loan, "Matrix
+Computations", 4th ed., 2013, sec. 4.3.6, tridiagonal systems; block elimination, sec.
+3.2.11). Units: SI throughout (m, S, V, A, W).
+
+Without numba (not installed, or ``ESSIZE_NUMBA=0``), :data:`AVAILABLE` is False and the
+network runs the NumPy reference.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+try:  # pragma: no cover - exercised by whichever environment runs the tests
+    if os.environ.get("ESSIZE_NUMBA", "1") == "0":
+        raise ImportError("disabled by ESSIZE_NUMBA=0")
+    import numba
+
+    AVAILABLE = True
+    _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+except ImportError:  # the NumPy reference path only
+    AVAILABLE = False
+
+    def _jit(f):
+        return f
+
+
+# the constants of essize.network, passed in by the caller (kept here in one tuple so that
+# the kernel is compiled once for all of them)
+KINK, REG, LOCAL, TOLA, CHOP, MAXSTEP, MINSP, G_STUB = range(8)
+
+OK, FAILED = 0, 1
+
+
+@_jit
+def _soft_relu(x, w):
+    """max(x, 0) with its corner rounded over [-w, w] by a parabola: value and slope
+    (network._soft_relu)."""
+    if x >= w:
+        return x, 1.0
+    if abs(x) < w:
+        return (x + w) ** 2 / (4 * w), (x + w) / (2 * w)
+    return 0.0, 0.0
+
+
+@_jit
+def _threshold(v, on_v, droop, cap, sign, kink):
+    """Current [A] and slope [S] of a converter beyond a threshold
+    (network._threshold_device): sign min(relu(sign (V_on - V)) / R_d, P_cap / V)."""
+    ramp, d_ramp = _soft_relu(sign * (on_v - v), kink)
+    i_lin = ramp / droop
+    vs = max(v, 1.0)
+    i_cap = cap / vs
+    if i_lin > i_cap:
+        return sign * i_cap, -cap / vs**2
+    return sign * i_lin, -d_ramp / droop
+
+
+@_jit
+def _currents(v, p, caps, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop, e_ch, e_dis,
+              e_droop, u_max, u_full, u_zero, g_diag, use_slopes, near, clip, c, i_out,
+              d_out):
+    """Injected currents I(V) [A] and the slopes dI/dV [S] of every node
+    (network._device_currents, law by law)."""
+    kink = c[KINK]
+    g_ground = 0.0
+    for s in range(n_s):
+        ramp, d_ramp = _soft_relu(u0[s] - v[s], kink)
+        i_inv, d_inv = _threshold(v[s], inv_on[s], inv_droop[s], inv_max[s], -1.0, kink)
+        i_out[s] = ramp / r_s[s] + i_inv
+        d_out[s] = -d_ramp / r_s[s] + d_inv
+        g_ground += max(-d_out[s], 0.0)
+    for e in range(n_e):
+        k = n_s + e
+        i_c, d_c = _threshold(v[k], e_ch[e], e_droop[e], caps[e, 0], -1.0, kink)
+        i_d, d_d = _threshold(v[k], e_dis[e], e_droop[e], caps[e, 1], 1.0, kink)
+        i_out[k] = i_c + i_d
+        d_out[k] = d_c + d_d
+    for k in range(n_s + n_e, n_b):
+        i_out[k] = 0.0
+        d_out[k] = 0.0
+    n_tr = len(p)
+    span = u_full - u_zero
+    g_cand = 0.0
+    for j in range(n_tr):
+        k = n_b + j
+        vt = v[k]
+        pj = p[j]
+        vs = max(vt, 1.0)
+        load = pj > 0
+        if load:
+            if vt >= u_full:
+                i_out[k] = -pj / vs
+                ex = pj / vs**2
+                if use_slopes and near and ex < 0.5 * g_diag[j]:
+                    g_cand += ex      # a candidate for the exact (negative) slope
+                d_out[k] = -ex        # the admittance slope, unless kept exact below
+            else:
+                frac = min(max((vt - u_zero) / span, 0.0), 1.0)
+                i_lim = pj / u_full
+                i_out[k] = -i_lim * frac
+                d_out[k] = -i_lim / span if vt > u_zero else 0.0
+        else:
+            chop = pj < 0 and vt > u_max
+            i_chop = -pj / vs - c[CHOP] * (vt - u_max)
+            silent = chop and i_chop <= 0.0 and clip
+            if silent:
+                i_out[k] = 0.0
+                d_out[k] = 0.0
+            elif chop:
+                i_out[k] = i_chop
+                d_out[k] = pj / vs**2 - c[CHOP]
+            else:
+                i_out[k] = -pj / vs
+                d_out[k] = pj / vs**2
+            g_ground += max(-d_out[k], 0.0)
+    if g_cand > 0.0 and g_ground > 2.0 * g_cand:
+        for j in range(n_tr):
+            k = n_b + j
+            pj = p[j]
+            vt = v[k]
+            if pj > 0 and vt >= u_full:
+                vs = max(vt, 1.0)
+                ex = pj / vs**2
+                if ex < 0.5 * g_diag[j]:
+                    d_out[k] = ex
+
+
+@_jit
+def _setup(x, track, xb, n_b, r_track, c, st, sg, cnt, g_l, g_r, g_dir, sec_a, sec_b,
+           sec_g, idle):
+    """The chains of one step: per track the trains in chainage order (``st``), their
+    segment (``sg``: the number of bonded nodes at or before them), the conductances of
+    the sections left and right of each train (``g_l``, ``g_r``; 0 at a dead end), of the
+    segments without trains (``g_dir``), and every section as (node, node, conductance)
+    for L V and the losses. Returns the number of sections and of idle trains.
+    Conductance of a section 1 / (r max(dx, MIN_SPACING_M)) [S]."""
+    n_tr = len(x)
+    n_sec = 0
+    n_idle = 0
+    for t in range(2):
+        m = 0
+        for j in range(n_tr):
+            if track[j] == t:
+                # insertion by chainage, ties by column (a stable sort)
+                q = m
+                while q > 0 and x[st[t, q - 1]] > x[j]:
+                    st[t, q] = st[t, q - 1]
+                    q -= 1
+                st[t, q] = j
+                m += 1
+        cnt[t] = m
+        b = 0
+        for q in range(m):
+            xj = x[st[t, q]]
+            while b < n_b and xb[b] <= xj:
+                b += 1
+            sg[t, q] = b
+        for s in range(n_b + 1):
+            g_dir[t, s] = 0.0
+        q = 0
+        for s in range(n_b + 1):
+            q2 = q
+            while q2 < m and sg[t, q2] == s:
+                q2 += 1
+            if q2 == q:
+                if 0 < s < n_b:
+                    g = 1.0 / (r_track * max(xb[s] - xb[s - 1], c[MINSP]))
+                    g_dir[t, s] = g
+                    sec_a[n_sec], sec_b[n_sec], sec_g[n_sec] = -(s - 1) - 1, -s - 1, g
+                    n_sec += 1
+            else:
+                for k in range(q, q2):
+                    j = st[t, k]
+                    if k > q:
+                        g_l[j] = g_r[st[t, k - 1]]
+                    elif s > 0:
+                        g = 1.0 / (r_track * max(x[j] - xb[s - 1], c[MINSP]))
+                        g_l[j] = g
+                        sec_a[n_sec], sec_b[n_sec], sec_g[n_sec] = -(s - 1) - 1, n_b + j, g
+                        n_sec += 1
+                    else:
+                        g_l[j] = 0.0
+                    if k < q2 - 1:
+                        jn = st[t, k + 1]
+                        g = 1.0 / (r_track * max(x[jn] - x[j], c[MINSP]))
+                        sec_a[n_sec], sec_b[n_sec], sec_g[n_sec] = n_b + j, n_b + jn, g
+                        n_sec += 1
+                    elif s < n_b:
+                        g = 1.0 / (r_track * max(xb[s] - x[j], c[MINSP]))
+                        sec_a[n_sec], sec_b[n_sec], sec_g[n_sec] = n_b + j, -s - 1, g
+                        n_sec += 1
+                    else:
+                        g = 0.0
+                    g_r[j] = g
+            q = q2
+    for j in range(n_tr):
+        if track[j] != 0 and track[j] != 1:
+            idle[n_idle] = j
+            n_idle += 1
+    return n_sec, n_idle
+
+
+@_jit
+def _node(a, order_b):
+    """A section end's node: a sorted bonded node is stored as -(rank) - 1."""
+    return order_b[-a - 1] if a < 0 else a
+
+
+@_jit
+def _matvec(v, n_sec, sec_a, sec_b, sec_g, order_b, idle, n_idle, n_b, g_stub, out):
+    """L V [A] (chains.Chains.matvec): what each node sends into the conductors."""
+    out[:] = 0.0
+    for q in range(n_sec):
+        a = _node(sec_a[q], order_b)
+        b = _node(sec_b[q], order_b)
+        flow = sec_g[q] * (v[a] - v[b])
+        out[a] += flow
+        out[b] -= flow
+    for q in range(n_idle):
+        k = n_b + idle[q]
+        stub = g_stub * (v[k] - v[0])
+        out[k] += stub
+        out[0] -= stub
+
+
+@_jit
+def _losses(v, n_sec, sec_a, sec_b, sec_g, order_b, idle, n_idle, n_b, g_stub):
+    """Conductor losses sum g dV^2 [W] (chains.Chains.losses)."""
+    total = 0.0
+    for q in range(n_sec):
+        dv = v[_node(sec_a[q], order_b)] - v[_node(sec_b[q], order_b)]
+        total += sec_g[q] * dv * dv
+    stubs = 0.0
+    for q in range(n_idle):
+        dv = v[n_b + idle[q]] - v[0]
+        stubs += dv * dv
+    return total + g_stub * stubs
+
+
+@_jit
+def _lin_solve(d, rhs, n_b, order_b, rank0, st, sg, cnt, g_l, g_r, g_dir, idle, n_idle,
+               g_stub, y, cp, rd, ru, rl, rr, out):
+    """Solve (L + diag(d)) out = rhs: the trains eliminated along each path (Thomas, three
+    right-hand sides: its own, unit voltages at its left and right ends), then the
+    tridiagonal reduced system on the bonded nodes in chainage order (chains.Chains.solve
+    with a tridiagonal instead of a dense reduced solve)."""
+    for i in range(n_b):
+        k = order_b[i]
+        rd[i] = d[k]
+        rr[i] = rhs[k]
+        ru[i] = 0.0
+        rl[i] = 0.0
+    for t in range(2):
+        m = cnt[t]
+        q = 0
+        for s in range(n_b + 1):
+            q2 = q
+            while q2 < m and sg[t, q2] == s:
+                q2 += 1
+            has_l = s > 0
+            has_r = s < n_b
+            if q2 == q:
+                if has_l and has_r:
+                    g = g_dir[t, s]
+                    rd[s - 1] += g
+                    rd[s] += g
+                    ru[s - 1] -= g
+                    rl[s - 1] -= g
+                continue
+            # Thomas along the path q..q2-1 (place k - q), right-hand sides y[j, 0:3]
+            for k in range(q, q2):
+                j = st[t, k]
+                kn = n_b + j
+                diag = g_l[j] + g_r[j] + d[kn]
+                b0 = rhs[kn]
+                b1 = g_l[j] if (k == q and has_l) else 0.0
+                b2 = g_r[j] if (k == q2 - 1 and has_r) else 0.0
+                off = -g_r[j]               # between this place and the next
+                if k > q:
+                    jp = st[t, k - 1]
+                    offp = -g_r[jp]
+                    inv = 1.0 / (diag - offp * cp[jp])
+                    cp[j] = off * inv
+                    y[j, 0] = (b0 - offp * y[jp, 0]) * inv
+                    y[j, 1] = (b1 - offp * y[jp, 1]) * inv
+                    y[j, 2] = (b2 - offp * y[jp, 2]) * inv
+                else:
+                    cp[j] = off / diag
+                    y[j, 0] = b0 / diag
+                    y[j, 1] = b1 / diag
+                    y[j, 2] = b2 / diag
+            for k in range(q2 - 2, q - 1, -1):
+                j = st[t, k]
+                jn = st[t, k + 1]
+                y[j, 0] -= cp[j] * y[jn, 0]
+                y[j, 1] -= cp[j] * y[jn, 1]
+                y[j, 2] -= cp[j] * y[jn, 2]
+            jf = st[t, q]
+            jl = st[t, q2 - 1]
+            if has_l:
+                gl = g_l[jf]
+                rd[s - 1] += gl - gl * y[jf, 1]
+                rr[s - 1] += gl * y[jf, 0]
+            if has_r:
+                gr = g_r[jl]
+                rd[s] += gr - gr * y[jl, 2]
+                rr[s] += gr * y[jl, 0]
+            if has_l and has_r:
+                ru[s - 1] += -g_l[jf] * y[jf, 2]
+                rl[s - 1] += -g_r[jl] * y[jl, 1]
+            q = q2
+    # trains out of service: stubs on bonded node 0
+    stub_d = 0.0
+    stub_r = 0.0
+    for q in range(n_idle):
+        kn = n_b + idle[q]
+        den = g_stub + d[kn]
+        stub_d += g_stub - g_stub * g_stub / den
+        stub_r += g_stub * rhs[kn] / den
+    rd[rank0] += stub_d
+    rr[rank0] += stub_r
+    # the reduced tridiagonal system (Thomas; cp reused from index n_tr on)
+    for i in range(n_b):
+        if i == 0:
+            ru[0] = ru[0] / rd[0]
+            rr[0] = rr[0] / rd[0]
+        else:
+            den = rd[i] - rl[i - 1] * ru[i - 1]
+            ru[i] = ru[i] / den
+            rr[i] = (rr[i] - rl[i - 1] * rr[i - 1]) / den
+    for i in range(n_b - 2, -1, -1):
+        rr[i] -= ru[i] * rr[i + 1]
+    for i in range(n_b):
+        out[order_b[i]] = rr[i]
+    # back to the trains
+    for t in range(2):
+        m = cnt[t]
+        for k in range(m):
+            j = st[t, k]
+            s = sg[t, k]
+            lv = rr[s - 1] if s > 0 else 0.0
+            rv = rr[s] if s < n_b else 0.0
+            out[n_b + j] = y[j, 0] + y[j, 1] * lv + y[j, 2] * rv
+    for q in range(n_idle):
+        kn = n_b + idle[q]
+        out[kn] = (rhs[kn] + g_stub * out[0]) / (g_stub + d[kn])
+
+
+@_jit
+def _corner(frac, a_v, dv, theta, width):
+    """network._corner_fraction for one node and threshold."""
+    a = a_v - theta
+    b = (a_v + dv) - theta
+    if (a < -width and b > width) or (a > width and b < -width):
+        return min(frac, -a / dv)
+    return frac
+
+
+@_jit
+def _newton(v, warm, clip, p, caps, tol_v, max_iter, n_s, n_e, n_b, u0, r_s, inv_on,
+            inv_max, inv_droop, e_ch, e_dis, e_droop, u_max, u_full, u_zero, c, g_diag,
+            v_star, wk):
+    """The Newton iteration of one step from ``v`` (in place): (converged, iterations)."""
+    (i_dev, di, f, dv, prev, dneg, st, sg, cnt, g_l, g_r, g_dir, sec_a, sec_b, sec_g, idle,
+     y, cp, rd, ru, rl, rr, order_b, geo) = wk
+    n_sec, n_idle, rank0, g_stub = geo[0], geo[1], geo[2], c[G_STUB]
+    n = len(v)
+    last = 0.5 * c[LOCAL] if warm else np.inf
+    radius = c[MAXSTEP]
+    prev[:] = 0.0
+    its = 0
+    for _ in range(max_iter):
+        _currents(v, p, caps, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop, e_ch,
+                  e_dis, e_droop, u_max, u_full, u_zero, g_diag, True, last < c[LOCAL], clip,
+                  c, i_dev, di)
+        _matvec(v, n_sec, sec_a, sec_b, sec_g, order_b, idle, n_idle, n_b, g_stub, f)
+        fmax = 0.0
+        for k in range(n):
+            f[k] -= i_dev[k]
+            fmax = max(fmax, abs(f[k]))
+        if fmax <= c[TOLA]:
+            return True, its
+        for k in range(n):
+            if k < n_b and di[k] == 0.0:
+                di[k] = -c[REG]
+            dneg[k] = -di[k]
+            f[k] = -f[k]
+        _lin_solve(dneg, f, n_b, order_b, rank0, st, sg, cnt, g_l, g_r, g_dir, idle,
+                   n_idle, g_stub, y, cp, rd, ru, rl, rr, dv)
+        # trust region (network._trust_region)
+        dot = 0.0
+        pmax = 0.0
+        big = 0.0
+        for k in range(n):
+            dot += dv[k] * prev[k]
+            pmax = max(pmax, abs(prev[k]))
+            big = max(big, abs(dv[k]))
+        radius = 0.5 * min(radius, pmax) if dot < 0 else min(2 * radius, c[MAXSTEP])
+        scale = min(1.0, radius / max(big, 1e-300))
+        ratio = 1.0
+        for k in range(n):
+            dv[k] = dv[k] * scale
+            if v[k] + dv[k] < 1.0:
+                ratio = min(ratio, 0.5 * (v[k] - 1.0) / max(-dv[k], 1e-12))
+        if ratio < 1.0:
+            for k in range(n):
+                dv[k] *= ratio
+        # corner stops (network._stop_at_corners)
+        frac = 1.0
+        for e in range(n_e):
+            frac = _corner(frac, v[n_s + e], dv[n_s + e], e_ch[e], c[KINK])
+            frac = _corner(frac, v[n_s + e], dv[n_s + e], e_dis[e], c[KINK])
+        for s in range(n_s):
+            if np.isfinite(inv_on[s]):
+                frac = _corner(frac, v[s], dv[s], inv_on[s], c[KINK])
+        if clip:
+            for j in range(len(p)):
+                if p[j] < 0:
+                    frac = _corner(frac, v[n_b + j], dv[n_b + j], v_star[j], 0.0)
+        frac = min(max(frac, 1e-3), 1.0)
+        last = 0.0
+        for k in range(n):
+            dv[k] *= frac
+            v[k] += dv[k]
+            prev[k] = dv[k]
+            last = max(last, abs(dv[k]))
+        its += 1
+        if last <= tol_v:
+            return True, its
+    # the last update may have balanced the step
+    _currents(v, p, caps, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop, e_ch, e_dis,
+              e_droop, u_max, u_full, u_zero, g_diag, False, False, clip, c, i_dev, di)
+    _matvec(v, n_sec, sec_a, sec_b, sec_g, order_b, idle, n_idle, n_b, g_stub, f)
+    fmax = 0.0
+    for k in range(n):
+        fmax = max(fmax, abs(f[k] - i_dev[k]))
+    return fmax <= c[TOLA], its
+
+
+@_jit
+def _drew(v, p, n_b, u_max, chop_s):
+    """A chopper burns energy from the line (network._solve_chunk's second pass)."""
+    for j in range(len(p)):
+        vt = v[n_b + j]
+        if p[j] < 0 and vt > u_max and -p[j] / max(vt, 1.0) - chop_s * (vt - u_max) < 0.0:
+            return True
+    return False
+
+
+@_jit
+def solve_steps(x, track, p, v, warm, level, caps, clip, cold, xb, order_b, rank0, n_s, n_e,
+                u0, r_s, inv_on, inv_max, inv_droop, e_ch, e_dis, e_droop, r_track, u_max,
+                u_full, u_zero, c, tol_v, max_iter, iterations, status, losses):
+    """Every step of a stack (rows of x, track, p (T, n_tr) [m, -, W]; v (T, n) [V] the
+    start, overwritten by the solution; level (T,) the floating level where the step
+    floats, else NaN; caps (T, n_e, 2) [W]) as network._solve_chunk does it: the Newton
+    iteration from ``v`` (``warm``) or cold, a warm start that fails again cold, then,
+    unless ``clip``, the steps whose chopper burnt energy from the line again from there
+    with the limit. Fills ``iterations``, ``status`` (OK or FAILED) and ``losses`` [W]."""
+    n_steps, n_tr = x.shape
+    n_b = len(xb)
+    n = n_b + n_tr
+    g_stub = c[G_STUB]
+    i_dev = np.empty(n)
+    di = np.empty(n)
+    f = np.empty(n)
+    dv = np.empty(n)
+    prev = np.empty(n)
+    dneg = np.empty(n)
+    st = np.zeros((2, max(n_tr, 1)), dtype=np.int64)
+    sg = np.zeros((2, max(n_tr, 1)), dtype=np.int64)
+    cnt = np.zeros(2, dtype=np.int64)
+    g_l = np.zeros(max(n_tr, 1))
+    g_r = np.zeros(max(n_tr, 1))
+    g_dir = np.zeros((2, n_b + 1))
+    n_max = 2 * (n_b + 1 + n_tr)
+    sec_a = np.zeros(n_max, dtype=np.int64)
+    sec_b = np.zeros(n_max, dtype=np.int64)
+    sec_g = np.zeros(n_max)
+    idle = np.zeros(max(n_tr, 1), dtype=np.int64)
+    y = np.zeros((max(n_tr, 1), 3))
+    cp = np.zeros(max(n_tr, 1))
+    rd = np.zeros(n_b)
+    ru = np.zeros(n_b)
+    rl = np.zeros(n_b)
+    rr = np.zeros(n_b)
+    geo = np.zeros(3, dtype=np.int64)
+    g_diag = np.zeros(max(n_tr, 1))
+    v_star = np.zeros(max(n_tr, 1))
+    save = np.empty(n)
+    for t in range(n_steps):
+        n_sec, n_idle = _setup(x[t], track[t], xb, n_b, r_track, c, st, sg, cnt, g_l, g_r,
+                               g_dir, sec_a, sec_b, sec_g, idle)
+        geo[0], geo[1], geo[2] = n_sec, n_idle, rank0
+        for j in range(n_tr):
+            tj = track[t, j]
+            g_diag[j] = g_l[j] + g_r[j] if (tj == 0 or tj == 1) else g_stub
+            pj = p[t, j]
+            v_star[j] = (0.5 * (u_max + math.sqrt(u_max**2 + 4.0 * max(-pj, 0.0) / c[CHOP]))
+                         if pj < 0 else np.inf)
+        wk = (i_dev, di, f, dv, prev, dneg, st, sg, cnt, g_l, g_r, g_dir, sec_a, sec_b,
+              sec_g, idle, y, cp, rd, ru, rl, rr, order_b, geo)
+        vt = v[t]
+        pt = p[t]
+        ct = caps[t]
+        floats = np.isfinite(level[t])
+        args = (pt, ct, tol_v, max_iter, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop,
+                e_ch, e_dis, e_droop, u_max, u_full, u_zero, c, g_diag, v_star, wk)
+        status[t] = OK
+        its = 0
+        if floats:
+            vt[:] = level[t]
+        else:
+            ok, k = _newton(vt, warm, clip, *args)
+            its += k
+            if not ok:
+                if not warm:
+                    status[t] = FAILED
+                    iterations[t] = its
+                    continue
+                # a warm start can cycle: the step again, cold (with its own chopper pass)
+                vt[:] = cold
+                ok, k = _newton(vt, False, clip, *args)
+                its += k
+                if not ok:
+                    status[t] = FAILED
+                    iterations[t] = its
+                    continue
+                if not clip and _drew(vt, pt, n_b, u_max, c[CHOP]):
+                    ok, k = _clip_pass(vt, cold, save, *args)
+                    its += k
+                    if not ok:
+                        status[t] = FAILED
+                        iterations[t] = its
+                        continue
+        if not clip and _drew(vt, pt, n_b, u_max, c[CHOP]) and not floats:
+            ok, k = _clip_pass(vt, cold, save, *args)
+            its += k
+            if not ok:
+                status[t] = FAILED
+        iterations[t] = its
+        losses[t] = _losses(vt, n_sec, sec_a, sec_b, sec_g, order_b, idle, n_idle, n_b,
+                            g_stub)
+
+
+@_jit
+def _clip_pass(v, cold, save, *args):
+    """The step again from its solution with the chopper's limit (warm), and if that
+    cycles, cold: (converged, iterations)."""
+    ok, its = _newton(v, True, True, *args)
+    if ok:
+        return True, its
+    v[:] = cold
+    ok, k = _newton(v, False, True, *args)
+    return ok, its + k
