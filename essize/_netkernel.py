@@ -395,7 +395,8 @@ def _newton(v, warm, clip, p, caps, tol_v, max_iter, n_s, n_e, n_b, u0, r_s, inv
     radius = c[MAXSTEP]
     prev[:] = 0.0
     its = 0
-    for _ in range(max_iter):
+    for it in range(max_iter + 1):
+        # (after max_iter updates, only the balance test: the last may have balanced it)
         _currents(v, p, caps, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop, e_ch,
                   e_dis, e_droop, u_max, u_full, u_zero, g_diag, True, last < c[LOCAL], clip,
                   c, i_dev, di)
@@ -406,6 +407,8 @@ def _newton(v, warm, clip, p, caps, tol_v, max_iter, n_s, n_e, n_b, u0, r_s, inv
             fmax = max(fmax, abs(f[k]))
         if fmax <= c[TOLA]:
             return True, its
+        if it == max_iter:
+            return False, its
         for k in range(n):
             if k < n_b and di[k] == 0.0:
                 di[k] = -c[REG]
@@ -453,14 +456,7 @@ def _newton(v, warm, clip, p, caps, tol_v, max_iter, n_s, n_e, n_b, u0, r_s, inv
         its += 1
         if last <= tol_v:
             return True, its
-    # the last update may have balanced the step
-    _currents(v, p, caps, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop, e_ch, e_dis,
-              e_droop, u_max, u_full, u_zero, g_diag, False, False, clip, c, i_dev, di)
-    _matvec(v, n_sec, sec_a, sec_b, sec_g, order_b, idle, n_idle, n_b, g_stub, f)
-    fmax = 0.0
-    for k in range(n):
-        fmax = max(fmax, abs(f[k] - i_dev[k]))
-    return fmax <= c[TOLA], its
+    return False, its
 
 
 @_jit
@@ -474,16 +470,20 @@ def _drew(v, p, n_b, u_max, chop_s):
 
 
 @_jit
-def solve_steps(x, track, p, v, warm, level, caps, clip, cold, xb, order_b, rank0, n_s, n_e,
-                u0, r_s, inv_on, inv_max, inv_droop, e_ch, e_dis, e_droop, r_track, u_max,
-                u_full, u_zero, c, tol_v, max_iter, iterations, status, losses):
+def solve_steps(x, track, p, v, order, src, warm, level, caps, clip, cold, xb, order_b, rank0,
+                n_s, n_e, u0, r_s, inv_on, inv_max, inv_droop, e_ch, e_dis, e_droop, r_track,
+                u_max, u_full, u_zero, c, tol_v, max_iter, iterations, status, losses,
+                i_final):
     """Every step of a stack (rows of x, track, p (T, n_tr) [m, -, W]; v (T, n) [V] the
     start, overwritten by the solution; level (T,) the floating level where the step
     floats, else NaN; caps (T, n_e, 2) [W]) as network._solve_chunk does it: the Newton
-    iteration from ``v`` (``warm``) or cold, a warm start that fails again cold, then,
-    unless ``clip``, the steps whose chopper burnt energy from the line again from there
-    with the limit. Fills ``iterations``, ``status`` (OK or FAILED) and ``losses`` [W]."""
-    n_steps, n_tr = x.shape
+    iteration from ``v`` (where ``warm``) or cold, a warm start that fails again cold,
+    then, unless ``clip``, the steps whose chopper burnt energy from the line again from
+    there with the limit. Steps are taken in the order ``order``; a step with sources
+    ``src`` (two earlier steps, else -1) starts from their mean (network._two_pass).
+    Fills ``iterations``, ``status`` (OK or FAILED), ``losses`` [W] and ``i_final``
+    (T, n), the currents at the solution with the chopper's limit [A]."""
+    n_tr = x.shape[1]
     n_b = len(xb)
     n = n_b + n_tr
     g_stub = c[G_STUB]
@@ -513,8 +513,9 @@ def solve_steps(x, track, p, v, warm, level, caps, clip, cold, xb, order_b, rank
     geo = np.zeros(3, dtype=np.int64)
     g_diag = np.zeros(max(n_tr, 1))
     v_star = np.zeros(max(n_tr, 1))
-    save = np.empty(n)
-    for t in range(n_steps):
+    for t in order:
+        if src[t, 0] >= 0:
+            v[t] = 0.5 * (v[src[t, 0]] + v[src[t, 1]])
         n_sec, n_idle = _setup(x[t], track[t], xb, n_b, r_track, c, st, sg, cnt, g_l, g_r,
                                g_dir, sec_a, sec_b, sec_g, idle)
         geo[0], geo[1], geo[2] = n_sec, n_idle, rank0
@@ -537,45 +538,36 @@ def solve_steps(x, track, p, v, warm, level, caps, clip, cold, xb, order_b, rank
         if floats:
             vt[:] = level[t]
         else:
-            ok, k = _newton(vt, warm, clip, *args)
-            its += k
-            if not ok:
-                if not warm:
-                    status[t] = FAILED
-                    iterations[t] = its
-                    continue
-                # a warm start can cycle: the step again, cold (with its own chopper pass)
-                vt[:] = cold
-                ok, k = _newton(vt, False, clip, *args)
+            # the Newton iteration from the start given; a warm start that fails again cold
+            # (with its own chopper pass, network._solve_chunk's again()); then, unless
+            # clip, the chopper passes due: each, where a chopper burnt energy from the
+            # line, the step again from its solution with the limit (cold if that fails)
+            cur_warm, cur_clip = warm[t], clip
+            due = 0 if clip else 1
+            while True:
+                ok, k = _newton(vt, cur_warm, cur_clip, *args)
                 its += k
                 if not ok:
-                    status[t] = FAILED
-                    iterations[t] = its
-                    continue
-                if not clip and _drew(vt, pt, n_b, u_max, c[CHOP]):
-                    ok, k = _clip_pass(vt, cold, save, *args)
-                    its += k
-                    if not ok:
+                    if not cur_warm:
                         status[t] = FAILED
-                        iterations[t] = its
-                        continue
-        if not clip and _drew(vt, pt, n_b, u_max, c[CHOP]) and not floats:
-            ok, k = _clip_pass(vt, cold, save, *args)
-            its += k
-            if not ok:
-                status[t] = FAILED
+                        break
+                    vt[:] = cold
+                    cur_warm = False
+                    if not cur_clip:
+                        due += 1
+                    continue
+                again = False
+                while due > 0:
+                    due -= 1
+                    if _drew(vt, pt, n_b, u_max, c[CHOP]):
+                        again = True
+                        break
+                if not again:
+                    break
+                cur_warm, cur_clip = True, True
         iterations[t] = its
         losses[t] = _losses(vt, n_sec, sec_a, sec_b, sec_g, order_b, idle, n_idle, n_b,
                             g_stub)
-
-
-@_jit
-def _clip_pass(v, cold, save, *args):
-    """The step again from its solution with the chopper's limit (warm), and if that
-    cycles, cold: (converged, iterations)."""
-    ok, its = _newton(v, True, True, *args)
-    if ok:
-        return True, its
-    v[:] = cold
-    ok, k = _newton(v, False, True, *args)
-    return ok, its + k
+        _currents(vt, pt, ct, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop, e_ch,
+                  e_dis, e_droop, u_max, u_full, u_zero, g_diag, False, False, True, c,
+                  i_final[t], di)

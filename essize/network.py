@@ -618,6 +618,9 @@ def _two_pass(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarr
     iterations); the every-other steps are solved the same way, recursively."""
     n_steps = len(x)
     steps = np.asarray(offset) if np.ndim(offset) else offset + np.arange(n_steps)
+    if _use_kernel():
+        return _solve_chunk_compiled(model, x, track, p, tol_v, max_iter, steps, t_s, None,
+                                     None, False, plan=_warm_plan(n_steps))
     if n_steps < WARM_START_MIN_STEPS:
         return _solve_chunk(model, x, track, p, tol_v, max_iter, steps, t_s, None)
     ev, od = slice(0, None, 2), slice(1, None, 2)
@@ -1013,18 +1016,29 @@ def _kernel_model(model: NetworkModel) -> tuple:
 
 
 def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
-                          p: np.ndarray, tol_v: float, max_iter: int, offset: int,
+                          p: np.ndarray, tol_v: float, max_iter: int, offset: int | np.ndarray,
                           t_s: np.ndarray | None, caps: np.ndarray | None,
-                          v0: np.ndarray | None, clip: bool) -> NetworkResult:
+                          v0: np.ndarray | None, clip: bool,
+                          plan: tuple[np.ndarray, np.ndarray] | None = None
+                          ) -> NetworkResult:
     """:func:`_solve_chunk` by the compiled per-step kernel (:mod:`essize._netkernel`):
-    the same iteration step by step, the same results to rounding."""
+    the same iteration step by step, the same results to rounding. ``plan``: the order
+    of the steps and each one's two source steps whose mean it starts from (-1: cold),
+    the warm starts of :func:`_two_pass` in one call (``v0`` then unused)."""
     n_steps, n_tr = x.shape
     n = model.n_bond + n_tr
     floats, level = _floating(model, p, caps)
     lev = np.full(n_steps, np.nan)
     lev[floats] = level
-    v = (_start(model, n_steps, n) if v0 is None
-         else np.array(v0, dtype=float, order="C", copy=True))
+    if plan is not None:
+        order, src = plan
+        v = _start(model, n_steps, n)
+        warm = src[:, 0] >= 0
+    else:
+        order, src = np.arange(n_steps), np.full((n_steps, 2), -1, dtype=np.int64)
+        v = (_start(model, n_steps, n) if v0 is None
+             else np.array(v0, dtype=float, order="C", copy=True))
+        warm = np.full(n_steps, v0 is not None)
     n_e = model.n_ess
     if caps is None:
         caps_k = np.zeros((n_steps, n_e, 2))
@@ -1035,17 +1049,38 @@ def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
     iterations = np.zeros(n_steps, dtype=np.int64)
     status = np.zeros(n_steps, dtype=np.int64)
     losses = np.zeros(n_steps)
+    i_dev = np.empty((n_steps, n))
     xb, order_b, rank0, n_s, n_e, *rest, consts = _kernel_model(model)
     cold = _start(model, 1, n)[0]
     _netkernel.solve_steps(np.ascontiguousarray(x, dtype=float),
                            np.ascontiguousarray(track, dtype=np.int64),
-                           np.ascontiguousarray(p, dtype=float), v, v0 is not None, lev,
+                           np.ascontiguousarray(p, dtype=float), v, order, src, warm, lev,
                            caps_k, bool(clip), cold, xb, order_b, rank0, n_s, n_e, *rest,
-                           consts, float(tol_v), int(max_iter), iterations, status, losses)
+                           consts, float(tol_v), int(max_iter), iterations, status, losses,
+                           i_dev)
     failed = np.flatnonzero(status != 0)
     if len(failed):
-        _not_converged(offset, int(failed[0]), t_s, max_iter)
-    return _results(model, _KnownLosses(losses), v, p, iterations.astype(int), caps)
+        rank = np.empty(n_steps, dtype=int)
+        rank[order] = np.arange(n_steps)
+        row = int(failed[np.argmin(rank[failed])])     # the first one solved
+        _not_converged(offset, row, t_s, max_iter)
+    return _results(model, _KnownLosses(losses), v, p, iterations.astype(int), caps, i_dev)
+
+
+def _warm_plan(n_steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """The order in which :func:`_two_pass` solves a stack's steps and the two steps
+    whose mean each starts from (-1, -1: cold), for the kernel to follow in one call."""
+    if n_steps < WARM_START_MIN_STEPS:
+        return np.arange(n_steps), np.full((n_steps, 2), -1, dtype=np.int64)
+    even = np.arange(0, n_steps, 2)
+    order_e, src_e = _warm_plan(len(even))
+    odd = np.arange(1, n_steps, 2)
+    nxt = np.minimum(np.arange(len(odd)) + 1, len(even) - 1)
+    src = np.full((n_steps, 2), -1, dtype=np.int64)
+    src[even] = np.where(src_e >= 0, even[np.maximum(src_e, 0)], -1)
+    src[odd, 0] = even[:len(odd)]
+    src[odd, 1] = even[nxt]
+    return np.concatenate([even[order_e], odd]), src
 
 
 def _floating(model: NetworkModel, p: np.ndarray, caps: np.ndarray | None
@@ -1192,10 +1227,14 @@ def _corner_fraction(v: np.ndarray, dv: np.ndarray, thresholds: np.ndarray,
     return np.clip(frac, 1e-3, 1.0)
 
 
-def _results(model: NetworkModel, ops: Chains | _DenseOps, v: np.ndarray, p: np.ndarray,
-             iterations: np.ndarray, caps: np.ndarray | None) -> NetworkResult:
+def _results(model: NetworkModel, ops: Chains | _DenseOps | _KnownLosses, v: np.ndarray,
+             p: np.ndarray, iterations: np.ndarray, caps: np.ndarray | None,
+             i_dev: np.ndarray | None = None) -> NetworkResult:
+    """Every quantity of the steps from their node voltages ``v`` [V] (``i_dev``: the
+    devices' currents there [A], if known already)."""
     n_s, n_e, n_bond = len(model.x_m), model.n_ess, model.n_bond
-    i_dev, _ = _device_currents(model, v, p, n_bond, None, caps)
+    if i_dev is None:
+        i_dev, _ = _device_currents(model, v, p, n_bond, None, caps)
     vs, vt = v[:, :n_s], v[:, n_bond:]
     ve, vb = v[:, n_s:n_s + n_e], v[:, n_s + n_e:n_bond]
     i_s, i_t = i_dev[:, :n_s], i_dev[:, n_bond:]
