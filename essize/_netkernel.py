@@ -571,3 +571,94 @@ def solve_steps(x, track, p, v, order, src, warm, level, caps, clip, cold, xb, o
         _currents(vt, pt, ct, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop, e_ch,
                   e_dis, e_droop, u_max, u_full, u_zero, g_diag, False, False, True, c,
                   i_final[t], di)
+
+
+@_jit
+def soc_walk(e0, de_free, uses_c, uses_d, known, known_de, known_caps, p_max, e_min, e_max,
+             eta_c, eta_d, dt, slack, caps_out, kind_out, e_out, need_out):
+    """The state of charge of one ESS through a window from ``e0`` [J], as
+    network._solve_with_storage keeps it, from the steps' solutions with both sides open
+    (``de_free`` [J] the energy each stores, ``uses_c``, ``uses_d`` whether its charging
+    or discharging side passes current there) and the steps solved already with other
+    caps (``known``, their energy ``known_de`` [J] and caps ``known_caps`` [W]).
+
+    Each step's caps follow from the energy at its start: a side is open while there is
+    room (energy) beyond ``slack``; a step whose open solution uses a closed side needs a
+    solution with that side closed (kind 1), a step that would overfill or overdraw the
+    storage is solved again with both powers cut to the room left (kind 2: the energy
+    then lands on the bound, E = clip(E + dE)); the rest take the open solution (kind 0).
+    A step needing a solution not known (``need_out``) counts as storing nothing when
+    closed and as filling (emptying) to its bound when cut, which is what its solution
+    gives (a closed side passes no current; a capped converter passes its cap). Returns
+    the energy at the window's end [J]; fills the caps, kinds and energies at the start
+    of each step."""
+    n = len(de_free)
+    e = e0
+    tol = 1e-9 * p_max
+    for t in range(n):
+        e_out[t] = e
+        oc = e < e_max - slack
+        od = e > e_min + slack
+        kind = 0
+        cc = p_max
+        cd = p_max
+        if (uses_c[t] and not oc) or (uses_d[t] and not od):
+            kind = 1
+            cc = p_max if oc else 0.0
+            cd = p_max if od else 0.0
+        need = False
+        if kind == 0:
+            de = de_free[t]
+        elif (known[t] and abs(known_caps[t, 0] - cc) <= tol
+              and abs(known_caps[t, 1] - cd) <= tol):
+            de = known_de[t]
+        else:
+            de = 0.0
+            need = True
+        after = e + de
+        if after > e_max + slack or after < e_min - slack:
+            kind = 2
+            cc = min(p_max, max(e_max - e, 0.0) / (eta_c * dt))
+            cd = min(p_max, max(e - e_min, 0.0) * eta_d / dt)
+            if (known[t] and abs(known_caps[t, 0] - cc) <= tol
+                    and abs(known_caps[t, 1] - cd) <= tol):
+                de = known_de[t]
+                need = False
+            else:
+                de = eta_c * cc * dt if de > 0 else -cd * dt / eta_d
+                need = True
+            e = min(max(e + de, e_min), e_max)
+        else:
+            e = after
+        caps_out[t, 0] = cc
+        caps_out[t, 1] = cd
+        kind_out[t] = kind
+        need_out[t] = need
+    return e
+
+
+@_jit
+def periodic_start(de_free, uses_c, uses_d, known, known_de, known_caps, p_max, e_min,
+                   e_max, eta_c, eta_d, dt, slack, tol, passes):
+    """The start e0 [J] from which :func:`soc_walk` ends where it began, by bisection on
+    F(e0) - e0 (F, the energy at the end, is continuous and rises with e0 at a slope of
+    at most 1, so F(e0) - e0 falls: one root interval)."""
+    n = len(de_free)
+    caps = np.empty((n, 2))
+    kind = np.empty(n, dtype=np.int64)
+    e_s = np.empty(n)
+    need = np.empty(n, dtype=np.bool_)
+    lo = e_min
+    hi = e_max
+    mid = 0.5 * (lo + hi)
+    for _ in range(passes):
+        mid = 0.5 * (lo + hi)
+        gain = soc_walk(mid, de_free, uses_c, uses_d, known, known_de, known_caps, p_max,
+                        e_min, e_max, eta_c, eta_d, dt, slack, caps, kind, e_s, need) - mid
+        if abs(gain) <= tol:
+            return mid
+        if gain > 0:
+            lo = mid
+        else:
+            hi = mid
+    return mid

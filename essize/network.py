@@ -520,7 +520,7 @@ def _device_currents(model: NetworkModel, v: np.ndarray, p: np.ndarray, n_sub: i
 def solve(model: NetworkModel, km: np.ndarray, track: np.ndarray, p_demand_w: np.ndarray,
           *, dt_s: float | None = None, tol_v: float = 1e-6, max_iter: int = 100,
           t_s: np.ndarray | None = None, e0_j: np.ndarray | None = None,
-          cache: StepCache | None = None) -> NetworkResult:
+          cache: StepCache | None = None, periodic: bool = False) -> NetworkResult:
     """Solve the network at every time step.
 
     km : train chainages [km] (steps, trains), NaN when out of service;
@@ -529,7 +529,9 @@ def solve(model: NetworkModel, km: np.ndarray, track: np.ndarray, p_demand_w: np
     storage (its state of charge couples the steps); t_s : times, for messages;
     e0_j : stored energy of each ESS at the start [J] (default its soc_initial);
     cache : a :class:`StepCache` of these same inputs, kept across calls that differ only
-    in ``e0_j`` (as the passes for a cyclic state of charge do).
+    in ``e0_j`` (as the passes for a cyclic state of charge do); periodic : with one ESS
+    (and the compiled kernel), start from the stored energy that the window ends with
+    (:func:`_solve_storage_one`) instead of ``e0_j``.
 
     Without storage all steps are independent and solved together in chunks. With storage,
     windows of steps are solved together with each ESS's availability (room to charge,
@@ -552,8 +554,13 @@ def solve(model: NetworkModel, km: np.ndarray, track: np.ndarray, p_demand_w: np
         return _expand(_join(parts), full, keep)
     if dt_s is None:
         raise ValueError("dt_s is needed to follow the ESS state of charge")
-    res = _solve_with_storage(model, x, track, p, dt_s, tol_v, max_iter, t_s, e0_j,
-                              cache or StepCache(len(x)))
+    cache = cache or StepCache(len(x))
+    if model.n_ess == 1 and _use_kernel() and len(x) == cache.period:
+        res = _solve_storage_one(model, x, track, p, dt_s, tol_v, max_iter, t_s, e0_j, cache,
+                                 periodic)
+        if res is not None:
+            return _expand(res, full, keep)
+    res = _solve_with_storage(model, x, track, p, dt_s, tol_v, max_iter, t_s, e0_j, cache)
     return _expand(_masked(res, on), full, keep)
 
 
@@ -570,7 +577,7 @@ _TRAIN_FIELDS = ("v_train_v", "p_demand_w", "p_train_w", "p_resistor_w", "p_curt
 def _solve_compact(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
                    on: np.ndarray, tol_v: float, max_iter: int, offset: int | np.ndarray,
                    t_s: np.ndarray | None, caps: np.ndarray | None = None,
-                   v0: np.ndarray | None = None) -> NetworkResult:
+                   v0: np.ndarray | None = None, plan: bool = False) -> NetworkResult:
     """Solve a chunk with only as many train nodes as the chunk has trains in service at
     once: each step's trains in service come first, the rest are dropped (they draw
     nothing); results are put back in the trains' own columns (NaN voltage, zero power
@@ -586,6 +593,10 @@ def _solve_compact(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.
         if start is None and caps is None:
             return _two_pass(model, x, track, p, tol_v, max_iter, offset, t_s)
         stacked = None if caps is None else np.broadcast_to(caps, (n_steps, *caps.shape))
+        if plan and start is None and _use_kernel():   # the warm starts of _two_pass
+            steps = np.asarray(offset) if np.ndim(offset) else offset + np.arange(n_steps)
+            return _solve_chunk_compiled(model, x, track, p, tol_v, max_iter, steps, t_s,
+                                         stacked, None, False, plan=_warm_plan(n_steps))
         if start is not None:
             start = np.where(np.isfinite(start), start, 0.98 * float(np.min(model.u0_v)))
         return _solve_chunk(model, x, track, p, tol_v, max_iter, offset, t_s, stacked,
@@ -684,6 +695,27 @@ class StepCache:
         self._steps: dict[tuple[int, bytes], NetworkResult] = {}
         self.solved_steps = 0     # steps the solver was asked for (statistics)
         self.borrowed_steps = 0   # steps taken from another pattern's solution
+        # one ESS (network._solve_storage_one): every step with both sides open, and the
+        # steps solved with other caps (their caps, stored energy and fields)
+        self._open: dict[str, np.ndarray] | None = None
+        self.known: dict | None = None
+
+    def open_solution(self, model: NetworkModel, x: np.ndarray, track: np.ndarray,
+                      p: np.ndarray, tol_v: float, max_iter: int, t_s: np.ndarray | None
+                      ) -> dict[str, np.ndarray]:
+        """Every step of the window with every ESS side open at its rating, solved once
+        in one batch (the warm starts of the network without storage)."""
+        if self._open is None:
+            caps = np.stack([model.ess.p_max_w, model.ess.p_max_w], axis=-1)
+            on = track != IDLE_TRACK
+            parts = [_solve_compact(model, x[s:s + CHUNK_STEPS], track[s:s + CHUNK_STEPS],
+                                    p[s:s + CHUNK_STEPS], on[s:s + CHUNK_STEPS], tol_v,
+                                    max_iter, s, t_s, caps, plan=True)
+                     for s in range(0, len(x), CHUNK_STEPS)]
+            res = _join(parts)
+            self.solved_steps += len(x)
+            self._open = {f: getattr(res, f) for f in NetworkResult.__dataclass_fields__}
+        return self._open
 
     def stack(self, model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
               tol_v: float, max_iter: int, t_s: np.ndarray | None, k: int, end: int,
@@ -831,6 +863,88 @@ def _solve_with_storage(model: NetworkModel, x: np.ndarray, track: np.ndarray,
         e = np.clip(_stored_after(ess, e, one.p_ess_w, dt_s)[-1], ess.e_min_j, ess.e_max_j)
         k += j + 1
     return _join(parts)
+
+
+STORAGE_ROUNDS = 20   # rounds of solving the steps a state-of-charge walk asks for
+
+
+def _solve_storage_one(model: NetworkModel, x: np.ndarray, track: np.ndarray,
+                       p: np.ndarray, dt_s: float, tol_v: float, max_iter: int,
+                       t_s: np.ndarray | None, e0_j: np.ndarray | None, cache: StepCache,
+                       periodic: bool) -> NetworkResult | None:
+    """A window with one ESS, as :func:`_solve_with_storage` keeps it, from far fewer
+    solves: every step is solved once with both sides of the ESS open (in one batch, as
+    the network without storage); the state of charge is then walked through the window
+    (:func:`essize._netkernel.soc_walk`), and only the steps where the walk finds a side
+    closed that the open solution uses, or the storage overfilling (overdrawing), are
+    solved with their own caps, the walk repeated with their energies until it asks for
+    no new step. A step's solution depends on the caps only, not on the stored energy
+    (:class:`StepCache`), so this is the same run. ``periodic``: start from the energy e0
+    the window ends with (bisection on the walk, whose end rises with e0 at a slope of at
+    most 1, :func:`essize._netkernel.periodic_start`), exact where the walk is: the
+    storage's own solutions of every step it needs are solved (and the result checked by
+    :func:`simulate_fleet`). None where the walk does not settle (then the general path)."""
+    ess = model.ess
+    open_ = cache.open_solution(model, x, track, p, tol_v, max_iter, t_s)
+    on = track != IDLE_TRACK
+    pf = open_["p_ess_w"][:, 0]
+    de_free = np.where(pf > 0, ess.eta_c[0] * pf, pf / ess.eta_d[0]) * dt_s
+    ve = open_["v_ess_v"]
+    i_c = _threshold_device(ve, ess.v_ch, ess.droop_ohm, ess.p_max_w, -1.0)[0][:, 0]
+    i_d = _threshold_device(ve, ess.v_dis, ess.droop_ohm, ess.p_max_w, 1.0)[0][:, 0]
+    uses_c, uses_d = np.abs(i_c) > TOL_A, np.abs(i_d) > TOL_A
+    n = len(x)
+    scal = (float(ess.p_max_w[0]), float(ess.e_min_j[0]), float(ess.e_max_j[0]),
+            float(ess.eta_c[0]), float(ess.eta_d[0]), float(dt_s),
+            float(1e-9 * ess.e_max_j[0]))
+    known = cache.known
+    if known is None:
+        known = cache.known = {"mask": np.zeros(n, dtype=bool), "de": np.zeros(n),
+                               "caps": np.zeros((n, 2)), "fields": {}}
+    caps = np.empty((n, 2))
+    kind = np.empty(n, dtype=np.int64)
+    e_s = np.empty(n)
+    need = np.empty(n, dtype=bool)
+    e0 = float(ess.e0_j[0] if e0_j is None else np.asarray(e0_j, dtype=float).reshape(-1)[0])
+    for _ in range(STORAGE_ROUNDS):
+        if periodic:
+            e0 = float(_netkernel.periodic_start(
+                de_free, uses_c, uses_d, known["mask"], known["de"], known["caps"], *scal,
+                1e-3 * PERIODIC_TOL * scal[2], 200))
+        _netkernel.soc_walk(e0, de_free, uses_c, uses_d, known["mask"], known["de"],
+                            known["caps"], *scal, caps, kind, e_s, need)
+        rows = np.flatnonzero(need)
+        if not len(rows):
+            break
+        v0 = _view_nodes(open_, rows)
+        v0 = np.where(np.isfinite(v0), v0, 0.98 * float(np.min(model.u0_v)))
+        solved = _masked(_solve_chunk(model, x[rows], track[rows], p[rows], tol_v, max_iter,
+                                      rows, t_s, caps[rows][:, None, :], v0=v0), on[rows])
+        cache.solved_steps += len(rows)
+        pe = solved.p_ess_w[:, 0]
+        known["de"][rows] = np.where(pe > 0, ess.eta_c[0] * pe, pe / ess.eta_d[0]) * dt_s
+        known["caps"][rows] = caps[rows]
+        known["mask"][rows] = True
+        for f in NetworkResult.__dataclass_fields__:
+            a = getattr(solved, f)
+            store = known["fields"].setdefault(f, np.zeros((n, *a.shape[1:]), dtype=a.dtype))
+            store[rows] = a
+    else:
+        return None
+    out = {f: a.copy() for f, a in open_.items()}
+    moved = kind != 0
+    for f, a in out.items():
+        if moved.any():
+            a[moved] = known["fields"][f][moved]
+    cache.borrowed_steps += int((~moved).sum())
+    out["e_ess_j"] = e_s[:, None].copy()
+    return NetworkResult(**out)
+
+
+def _view_nodes(fields: dict[str, np.ndarray], rows: np.ndarray) -> np.ndarray:
+    """Node voltages (rows, nodes) [V] of some steps of a result kept as fields."""
+    return np.concatenate([fields["v_sub_v"][rows], fields["v_ess_v"][rows],
+                           fields["v_bond_v"][rows], fields["v_train_v"][rows]], axis=1)
 
 
 def _with_stored(res: NetworkResult, e_start: np.ndarray) -> NetworkResult:
@@ -1323,8 +1437,10 @@ def simulate_fleet(model: NetworkModel, fleet) -> NetworkRun:
     # the window's steps by storage availability, shared by every pass below (and by the
     # window repeated, where no periodic state exists)
     cache = StepCache(len(fleet.t_s))
-    result = solve(model, fleet.km, track, p, dt_s=fleet.dt_s, t_s=fleet.t_s, cache=cache)
-    if fleet.periodic and model.ess is not None and model.ess.cyclic:
+    cyclic = fleet.periodic and model.ess is not None and model.ess.cyclic
+    result = solve(model, fleet.km, track, p, dt_s=fleet.dt_s, t_s=fleet.t_s, cache=cache,
+                   periodic=cyclic)
+    if cyclic:
         # a periodic window needs a periodic state of charge e0 = F(e0), F the energy the
         # window ends with; F rises with e0 (slope 1 while the storage never fills or
         # empties in the window, 0 once it does: from there on it forgets e0). So: where
