@@ -1,0 +1,278 @@
+"""The compiled per-step network kernel (essize._netkernel) against the batched NumPy
+iteration it replaces (network.reference_path()), and the one-ESS storage path
+(network._solve_storage_one) against the general storage solver: random stacks with every
+device, the example metro's day, saturating storage, a cyclic state of charge and a long
+low-voltage event that empties the storage part-way through.
+
+The solver stops when a step's largest update is below 1e-6 V; both paths run the same
+iteration (the same laws, decisions and warm starts), so their voltages agree to rounding:
+compared to 1e-9 V. The storage paths solve the same steps from different starts, so they
+agree to the solver's tolerance (1e-6 V; energies to 1e-9 of the capacity).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+
+import numpy as np
+import pytest
+
+from essize import _netkernel, network
+from essize.config import load_study, study_with
+from essize.network import NetworkModel, simulate_fleet, solve
+from essize.timetable import timetable
+from tests.helpers_line import EXAMPLE
+from tests.helpers_network import ess_model, two_substations
+
+pytestmark = pytest.mark.skipif(not _netkernel.AVAILABLE,
+                                reason="numba is not installed: no compiled kernel")
+
+V_SAME = 1e-9        # the same iteration: rounding only [V]
+V_SOLVER = 1e-6      # the same solutions from different starts [V]
+
+
+def both(fn):
+    """``fn()`` with the compiled kernel and with the NumPy reference."""
+    fast = fn()
+    with network.reference_path():
+        ref = fn()
+    return fast, ref
+
+
+@contextlib.contextmanager
+def _nothing():
+    yield
+
+
+def _random_model(rng: np.random.Generator, n_sub: int, reversible: bool,
+                  ess: bool) -> NetworkModel:
+    x = np.sort(rng.uniform(0.0, 20000.0, n_sub))
+    m = NetworkModel(
+        names=tuple(f"S{i}" for i in range(n_sub)), x_m=x,
+        u0_v=rng.uniform(780.0, 800.0, n_sub), r_ohm=rng.uniform(0.02, 0.05, n_sub),
+        inv_on_v=np.where(rng.random(n_sub) < 0.5, 830.0, np.inf) if reversible
+        else np.full(n_sub, np.inf),
+        inv_max_w=np.full(n_sub, 1e6 if reversible else 0.0),
+        inv_droop_ohm=np.full(n_sub, 0.1), r_track_ohm_per_m=3e-5, u_regen_max_v=900.0,
+        u_full_v=500.0, u_zero_v=400.0, cross_bond_x_m=np.array([x[0] + 700.0]))
+    if ess:
+        m = dataclasses.replace(m, ess=ess_model([x[-1] - 1500.0, x[0]], p_max_w=1e6,
+                                                 e_max_kwh=5.0, v_ch=840.0, v_dis=720.0))
+    return m
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize(("reversible", "ess"), [(False, False), (True, False), (True, True)])
+def test_kernel_equals_the_numpy_iteration_on_random_stacks(seed: int, reversible: bool,
+                                                            ess: bool) -> None:
+    """Random trains (some out of service, some exactly at a bonded node, some beyond the
+    end substations) drawing up to 2 MW or braking up to 2 MW: every node voltage and the
+    iteration counts equal the reference's; energy balances close on both."""
+    rng = np.random.default_rng(seed)
+    m = _random_model(rng, 4, reversible, ess)
+    n_steps, n_tr = 300, 8
+    x = rng.uniform(-800.0, 21000.0, (n_steps, n_tr))
+    x[:, 0] = m.x_m[1]
+    track = rng.integers(0, 3, (n_steps, n_tr))
+    p = np.where(rng.random((n_steps, n_tr)) < 0.4, -rng.uniform(0, 2e6, (n_steps, n_tr)),
+                 rng.uniform(0, 2e6, (n_steps, n_tr)))
+    p[track == network.IDLE_TRACK] = 0.0
+    p[:20] = np.minimum(p[:20], 0.0)          # steps that float or only brake
+    caps = None
+    if ess:
+        caps = np.broadcast_to(np.array([[1e6, 1e6], [0.0, 5e5]]), (n_steps, 2, 2))
+    solve_ = network._solve_chunk
+    fast, ref = both(lambda: solve_(m, x, track, p, 1e-6, 100, 0, None, caps))
+    np.testing.assert_allclose(fast.v_nodes, ref.v_nodes, rtol=0, atol=V_SAME)
+    np.testing.assert_allclose(fast.p_loss_w, ref.p_loss_w, rtol=1e-9, atol=1e-3)
+    np.testing.assert_allclose(fast.p_sub_w, ref.p_sub_w, rtol=1e-9, atol=1e-3)
+    # a balance test at TOL_A can fall either side by rounding: one update more or less
+    assert np.abs(fast.iterations - ref.iterations).max() <= 1
+    assert np.mean(fast.iterations == ref.iterations) > 0.95
+    # warm, with the chopper's limit, from those solutions
+    warm_f, warm_r = both(lambda: solve_(m, x, track, p, 1e-6, 100, 0, None, caps,
+                                         v0=ref.v_nodes, clip=True))
+    np.testing.assert_allclose(warm_f.v_nodes, warm_r.v_nodes, rtol=0, atol=V_SAME)
+    # cold with the limit (not a path the solver takes): where one fails, the other
+    # fails at the same step; where it converges, to the same voltages
+    outcomes = []
+    for ctx in (network.reference_path, _nothing):
+        with ctx():
+            try:
+                outcomes.append(solve_(m, x, track, p, 1e-6, 100, 0, None, caps,
+                                       clip=True).v_nodes)
+            except network.ConvergenceError as err:
+                outcomes.append(str(err))
+    if isinstance(outcomes[0], str):
+        assert outcomes[0] == outcomes[1]
+    else:
+        np.testing.assert_allclose(outcomes[1], outcomes[0], rtol=0, atol=V_SAME)
+    # the warm starts of _two_pass followed in one call
+    x2, t2, p2 = (np.repeat(a, 4, axis=0) for a in (x, track, p))
+    fast, ref = both(lambda: network._two_pass(m, x2, t2, p2, 1e-6, 100, 0, None))
+    np.testing.assert_allclose(fast.v_nodes, ref.v_nodes, rtol=0, atol=V_SAME)
+
+
+@pytest.fixture(scope="module")
+def metro_day():
+    study = load_study(EXAMPLE)
+    fleet = timetable(study_with(study, {"timetable.mode": "day"})).fleets["day"]
+    return NetworkModel.from_study(study), fleet
+
+
+def test_kernel_equals_the_numpy_iteration_on_the_example_day(metro_day) -> None:
+    """Two hours of the example's service day (its first, sparse, and a busy one): the
+    same voltages to 1e-9 V, and the same energy balance."""
+    model, fleet = metro_day
+    t0 = fleet.t_s[0]
+    sel = (fleet.t_s < t0 + 1800.0) | ((fleet.t_s >= t0 + 3 * 3600.0)
+                                       & (fleet.t_s < t0 + 3.5 * 3600.0))
+    track = np.where(fleet.direction[sel] < 0, 1, 0)
+    fast, ref = both(lambda: solve(model, fleet.km[sel], track,
+                                   fleet.p_elec_kw[sel] * 1e3, t_s=fleet.t_s[sel]))
+    np.testing.assert_allclose(fast.v_nodes, ref.v_nodes, rtol=0, atol=V_SAME)
+    eb_f, eb_r = fast.energy_balance(fleet.dt_s), ref.energy_balance(fleet.dt_s)
+    for key in network.BALANCE_KEYS:
+        assert eb_f[key] == pytest.approx(eb_r[key], rel=1e-9, abs=1e-9)
+    assert abs(eb_f["residual_relative"]) <= 1e-12
+    assert fast.iterations.sum() == pytest.approx(ref.iterations.sum(), rel=1e-3)
+
+
+def test_kernel_names_the_step_that_does_not_converge() -> None:
+    m = two_substations()
+    p = np.full((5, 1), 2e6)
+    with pytest.raises(network.ConvergenceError, match="time step 3"):
+        network._solve_chunk(m, np.full((5, 1), 900.0), np.zeros((5, 1), dtype=int), p,
+                             1e-30, 1, 3, None, None)
+
+
+# --------------------------------------------------------------------------------------
+# one ESS: the state of charge walked through the window
+
+
+@pytest.fixture(scope="module")
+def sat_model() -> NetworkModel:
+    ess = ess_model([1000.0], p_max_w=2e6, e_max_kwh=0.5, soc_min=0.1, soc_max=0.9,
+                    soc_initial=0.5, v_ch=780.0, v_dis=700.0)
+    return dataclasses.replace(two_substations(), ess=ess)
+
+
+def _assert_same_storage_run(fast, ref, e_max_j: float) -> None:
+    np.testing.assert_allclose(fast.e_ess_j, ref.e_ess_j, rtol=0, atol=1e-9 * e_max_j)
+    np.testing.assert_allclose(fast.v_ess_v, ref.v_ess_v, rtol=0, atol=V_SOLVER)
+    np.testing.assert_allclose(fast.v_train_v, ref.v_train_v, rtol=0, atol=V_SOLVER)
+    np.testing.assert_allclose(fast.p_ess_w, ref.p_ess_w, rtol=1e-7, atol=1e-2)
+
+
+@pytest.mark.parametrize("start", ["full", "empty", "half"])
+def test_one_ess_walk_equals_the_general_storage_solver(sat_model, start: str) -> None:
+    """Drawing, braking, drawing lightly: the storage fills, empties and reopens; the walk
+    (open solution, then only the steps it asks for) gives the general solver's run."""
+    n = 30
+    p = np.concatenate([np.full(n, 2.5e6), np.full(n, -1e6), np.full(n, 0.3e6),
+                        np.full(n, -1e6), np.full(n, 2.5e6), np.full(n, -0.2e6)])[:, None]
+    km, track = np.full_like(p, 0.9), np.zeros_like(p, dtype=int)
+    ess = sat_model.ess
+    e0 = {"full": ess.e_max_j, "empty": ess.e_min_j, "half": ess.e0_j}[start]
+    cache = network.StepCache(len(p))
+    fast = solve(sat_model, km, track, p, dt_s=0.1, e0_j=e0, cache=cache)
+    with network.reference_path():
+        ref = solve(sat_model, km, track, p, dt_s=0.1, e0_j=e0)
+    _assert_same_storage_run(fast, ref, float(ess.e_max_j[0]))
+    assert fast.e_ess_j.max() >= ess.e_max_j[0] * (1 - 1e-9)
+    assert fast.e_ess_j.min() <= ess.e_min_j[0] * (1 + 1e-9)
+    # the open solution once, and only the steps at a bound or overfilling again
+    assert cache.solved_steps < 1.6 * len(p)
+
+
+def test_one_ess_with_trains_out_of_service(sat_model) -> None:
+    n = 40
+    p = np.stack([np.full(n, 2.5e6), np.zeros(n), np.r_[np.full(20, -1e6), np.zeros(20)]],
+                 axis=1)
+    km = np.stack([np.full(n, 0.9), np.full(n, np.nan), np.r_[np.full(20, 1.3),
+                                                              np.full(20, np.nan)]], axis=1)
+    track = np.zeros_like(p, dtype=int)
+    fast, ref = both(lambda: solve(sat_model, km, track, p, dt_s=0.1))
+    _assert_same_storage_run(fast, ref, float(sat_model.ess.e_max_j[0]))
+    assert np.isnan(fast.v_train_v[:, 1]).all()
+
+
+@pytest.fixture(scope="module")
+def metro():
+    study = load_study(EXAMPLE)
+    return study, NetworkModel.from_study(study), timetable(study)
+
+
+def _cyclic_gain(run) -> float:
+    ess = run.model.ess
+    p, e = run.result.p_ess_w[:, 0], run.result.e_ess_j[:, 0]
+    end = e[-1] + (ess.eta_c[0] * p[-1] if p[-1] > 0 else p[-1] / ess.eta_d[0]) * run.dt_s
+    return float(min(max(end, ess.e_min_j[0]), ess.e_max_j[0]) - e[0])
+
+
+@pytest.mark.parametrize(("v_ch", "v_dis", "e_kwh"), [(800.0, 760.0, 0.5),
+                                                      (795.0, 780.0, 0.2)])
+def test_cyclic_state_of_charge_agrees_with_the_window_repeated(metro, v_ch: float,
+                                                                v_dis: float,
+                                                                e_kwh: float) -> None:
+    """A steady-state window's cyclic state of charge ends where it starts (to 1e-9 of the
+    capacity) and is the state a day-mode run of the same window repeated settles into: the
+    window three times from an empty storage, whose last repetition gives the same run
+    (a storage that fills or empties in every window forgets where it started)."""
+    _study, model, tt = metro
+    fleet = tt.fleets["am-peak"]
+    m = dataclasses.replace(model, ess=ess_model([5600.0], p_max_w=2e6, e_max_kwh=e_kwh,
+                                                 v_ch=v_ch, v_dis=v_dis))
+    run = simulate_fleet(m, fleet)
+    ess = m.ess
+    assert abs(_cyclic_gain(run)) <= 1e-9 * ess.e_max_j[0]
+    eb = run.energy_balance()
+    assert abs(eb["residual_relative"]) <= 1e-9
+    # the day-mode run: the window repeated, from empty, its stored energy carried over
+    reps = 3
+    track = np.where(fleet.direction < 0, 1, 0)
+    day = solve(m, np.tile(fleet.km, (reps, 1)), np.tile(track, (reps, 1)),
+                np.tile(fleet.p_elec_kw * 1e3, (reps, 1)), dt_s=fleet.dt_s,
+                e0_j=ess.e_min_j)
+    n = len(fleet.t_s)
+    e_day = day.e_ess_j[(reps - 1) * n:, 0]
+    touched = (run.result.e_ess_j.max() >= ess.e_max_j[0] * (1 - 1e-9)
+               or run.result.e_ess_j.min() <= ess.e_min_j[0] + 1e-9 * ess.e_max_j[0])
+    assert touched
+    assert run.result.p_ess_w.max() > 1e5      # it charges
+    assert run.result.p_ess_w.min() < -1e5     # and discharges
+    np.testing.assert_allclose(e_day, run.result.e_ess_j[:, 0], rtol=0,
+                               atol=1e-6 * ess.e_max_j[0])
+    np.testing.assert_allclose(day.v_ess_v[(reps - 1) * n:], run.result.v_ess_v, rtol=0,
+                               atol=1e-5)
+
+
+def test_storage_emptying_in_a_long_low_voltage_event_is_cyclic(sat_model) -> None:
+    """The jump case: a periodic window with a long heavy draw that empties the storage
+    part-way through, and a short brake that refills part of it. The cyclic state exists
+    (the walk's end rises continuously with the start) and is found, not stopped at the
+    jump: no mean over repeated cycles."""
+    from essize.timetable import Fleet
+
+    n = 200
+    p_train = np.concatenate([np.full(150, 2.5e6), np.full(50, -0.6e6)])
+    z = np.zeros((n, 1))
+    fleet = Fleet(name="event", t_s=np.arange(n) * 0.1, dt_s=0.1, trains=["T1"],
+                  km=np.full((n, 1), 0.9), v_mps=z, mass_t=z + 300.0,
+                  direction=np.ones((n, 1), dtype=int), p_mech_kw=z,
+                  p_elec_kw=p_train[:, None] / 1e3, p_friction_kw=z, periodic=True)
+    run = simulate_fleet(sat_model, fleet)
+    ess = sat_model.ess
+    e = run.result.e_ess_j[:, 0]
+    assert abs(_cyclic_gain(run)) <= 1e-9 * ess.e_max_j[0]
+    assert e.min() <= ess.e_min_j[0] + 1e-9 * ess.e_max_j[0]      # it ran empty
+    empty = np.flatnonzero(e <= ess.e_min_j[0] + 1e-9 * ess.e_max_j[0])
+    assert 0 < empty[0] < 150                                      # part-way through
+    assert np.all(run.result.p_ess_w[empty[empty < 150], 0] == 0.0)
+    # against the window repeated from full (a day of it): the same last cycle
+    reps = 3
+    day = solve(sat_model, np.tile(fleet.km, (reps, 1)), np.zeros((reps * n, 1), dtype=int),
+                np.tile(p_train[:, None], (reps, 1)), dt_s=0.1, e0_j=ess.e_max_j)
+    np.testing.assert_allclose(day.e_ess_j[(reps - 1) * n:, 0], e, rtol=0,
+                               atol=1e-6 * ess.e_max_j[0])
