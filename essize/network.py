@@ -803,12 +803,14 @@ class StepCache:
         if res is None:
             if v0 is not None:   # a train out of service has no voltage (NaN)
                 v0 = np.where(np.isfinite(v0), v0, 0.98 * float(np.min(model.u0_v)))
-            # one step alone: the dense solve costs less per iteration than the chain
-            # elimination's set-up (the same Newton iteration; 5.4 against 9.3 ms a step
-            # on the example, solutions within 1.3e-10 V)
+            # one step alone: the compiled kernel where there is one, else the dense
+            # solve, which costs less per iteration than the chain elimination's set-up
+            # (the same Newton iteration; 5.4 against 9.3 ms a step on the example,
+            # solutions within 1.3e-10 V)
             res = self._steps[key] = _solve_chunk(model, x[k:k + 1], track[k:k + 1],
                                                   p[k:k + 1], tol_v, max_iter, k, t_s,
-                                                  caps[None], dense=True, v0=v0)
+                                                  caps[None], dense=not _use_kernel(),
+                                                  v0=v0)
             self.solved_steps += 1
         return res
 
