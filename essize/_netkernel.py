@@ -43,11 +43,14 @@ try:  # pragma: no cover - exercised by whichever environment runs the tests
 
     AVAILABLE = True
     _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+    _inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 except ImportError:  # the NumPy reference path only
     AVAILABLE = False
 
     def _jit(f):
         return f
+
+    _inline = _jit
 
 
 # the constants of essize.network, passed in by the caller (kept here in one tuple so that
@@ -57,7 +60,7 @@ KINK, REG, LOCAL, TOLA, CHOP, MAXSTEP, MINSP, G_STUB = range(8)
 OK, FAILED = 0, 1
 
 
-@_jit
+@_inline
 def _soft_relu(x, w):
     """max(x, 0) with its corner rounded over [-w, w] by a parabola: value and slope
     (network._soft_relu)."""
@@ -68,7 +71,7 @@ def _soft_relu(x, w):
     return 0.0, 0.0
 
 
-@_jit
+@_inline
 def _threshold(v, on_v, droop, cap, sign, kink):
     """Current [A] and slope [S] of a converter beyond a threshold
     (network._threshold_device): sign min(relu(sign (V_on - V)) / R_d, P_cap / V)."""
@@ -91,9 +94,12 @@ def _currents(v, p, caps, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop, e_
     g_ground = 0.0
     for s in range(n_s):
         ramp, d_ramp = _soft_relu(u0[s] - v[s], kink)
-        i_inv, d_inv = _threshold(v[s], inv_on[s], inv_droop[s], inv_max[s], -1.0, kink)
-        i_out[s] = ramp / r_s[s] + i_inv
-        d_out[s] = -d_ramp / r_s[s] + d_inv
+        i_out[s] = ramp / r_s[s]
+        d_out[s] = -d_ramp / r_s[s]
+        if inv_on[s] < np.inf:   # an inverter (none: it would add -0.0, changing nothing)
+            i_inv, d_inv = _threshold(v[s], inv_on[s], inv_droop[s], inv_max[s], -1.0, kink)
+            i_out[s] += i_inv
+            d_out[s] += d_inv
         g_ground += max(-d_out[s], 0.0)
     for e in range(n_e):
         k = n_s + e
@@ -152,8 +158,8 @@ def _currents(v, p, caps, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop, e_
 
 
 @_jit
-def _setup(x, track, xb, n_b, r_track, c, st, sg, cnt, g_l, g_r, g_dir, sec_a, sec_b,
-           sec_g, idle):
+def _setup(x, track, xb, order_b, n_b, r_track, c, st, sg, cnt, g_l, g_r, g_dir, sec_a,
+           sec_b, sec_g, idle):
     """The chains of one step: per track the trains in chainage order (``st``), their
     segment (``sg``: the number of bonded nodes at or before them), the conductances of
     the sections left and right of each train (``g_l``, ``g_r``; 0 at a dead end), of the
@@ -192,7 +198,7 @@ def _setup(x, track, xb, n_b, r_track, c, st, sg, cnt, g_l, g_r, g_dir, sec_a, s
                 if 0 < s < n_b:
                     g = 1.0 / (r_track * max(xb[s] - xb[s - 1], c[MINSP]))
                     g_dir[t, s] = g
-                    sec_a[n_sec], sec_b[n_sec], sec_g[n_sec] = -(s - 1) - 1, -s - 1, g
+                    sec_a[n_sec], sec_b[n_sec], sec_g[n_sec] = order_b[s - 1], order_b[s], g
                     n_sec += 1
             else:
                 for k in range(q, q2):
@@ -202,7 +208,7 @@ def _setup(x, track, xb, n_b, r_track, c, st, sg, cnt, g_l, g_r, g_dir, sec_a, s
                     elif s > 0:
                         g = 1.0 / (r_track * max(x[j] - xb[s - 1], c[MINSP]))
                         g_l[j] = g
-                        sec_a[n_sec], sec_b[n_sec], sec_g[n_sec] = -(s - 1) - 1, n_b + j, g
+                        sec_a[n_sec], sec_b[n_sec], sec_g[n_sec] = order_b[s - 1], n_b + j, g
                         n_sec += 1
                     else:
                         g_l[j] = 0.0
@@ -213,7 +219,7 @@ def _setup(x, track, xb, n_b, r_track, c, st, sg, cnt, g_l, g_r, g_dir, sec_a, s
                         n_sec += 1
                     elif s < n_b:
                         g = 1.0 / (r_track * max(xb[s] - x[j], c[MINSP]))
-                        sec_a[n_sec], sec_b[n_sec], sec_g[n_sec] = n_b + j, -s - 1, g
+                        sec_a[n_sec], sec_b[n_sec], sec_g[n_sec] = n_b + j, order_b[s], g
                         n_sec += 1
                     else:
                         g = 0.0
@@ -227,18 +233,12 @@ def _setup(x, track, xb, n_b, r_track, c, st, sg, cnt, g_l, g_r, g_dir, sec_a, s
 
 
 @_jit
-def _node(a, order_b):
-    """A section end's node: a sorted bonded node is stored as -(rank) - 1."""
-    return order_b[-a - 1] if a < 0 else a
-
-
-@_jit
 def _matvec(v, n_sec, sec_a, sec_b, sec_g, order_b, idle, n_idle, n_b, g_stub, out):
     """L V [A] (chains.Chains.matvec): what each node sends into the conductors."""
     out[:] = 0.0
     for q in range(n_sec):
-        a = _node(sec_a[q], order_b)
-        b = _node(sec_b[q], order_b)
+        a = sec_a[q]
+        b = sec_b[q]
         flow = sec_g[q] * (v[a] - v[b])
         out[a] += flow
         out[b] -= flow
@@ -254,7 +254,7 @@ def _losses(v, n_sec, sec_a, sec_b, sec_g, order_b, idle, n_idle, n_b, g_stub):
     """Conductor losses sum g dV^2 [W] (chains.Chains.losses)."""
     total = 0.0
     for q in range(n_sec):
-        dv = v[_node(sec_a[q], order_b)] - v[_node(sec_b[q], order_b)]
+        dv = v[sec_a[q]] - v[sec_b[q]]
         total += sec_g[q] * dv * dv
     stubs = 0.0
     for q in range(n_idle):
@@ -372,7 +372,7 @@ def _lin_solve(d, rhs, n_b, order_b, rank0, st, sg, cnt, g_l, g_r, g_dir, idle, 
         out[kn] = (rhs[kn] + g_stub * out[0]) / (g_stub + d[kn])
 
 
-@_jit
+@_inline
 def _corner(frac, a_v, dv, theta, width):
     """network._corner_fraction for one node and threshold."""
     a = a_v - theta
@@ -516,8 +516,8 @@ def solve_steps(x, track, p, v, order, src, warm, level, caps, clip, cold, xb, o
     for t in order:
         if src[t, 0] >= 0:
             v[t] = 0.5 * (v[src[t, 0]] + v[src[t, 1]])
-        n_sec, n_idle = _setup(x[t], track[t], xb, n_b, r_track, c, st, sg, cnt, g_l, g_r,
-                               g_dir, sec_a, sec_b, sec_g, idle)
+        n_sec, n_idle = _setup(x[t], track[t], xb, order_b, n_b, r_track, c, st, sg, cnt,
+                               g_l, g_r, g_dir, sec_a, sec_b, sec_g, idle)
         geo[0], geo[1], geo[2] = n_sec, n_idle, rank0
         for j in range(n_tr):
             tj = track[t, j]
