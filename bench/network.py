@@ -3,15 +3,19 @@
 The example metro in ``timetable.mode: day`` at a 140 s headway all day (about 30 trains in
 service) with 10 substations (the example's 8 plus two more), at 1 s steps:
 
-1. essize's batched solver: Newton-Raphson on stacks of steps, the linear systems solved by
-   eliminating the trains along the conductor chains (``network.solve``), steps per second
-   and the whole day;
-2. the baseline: the same Newton iteration with one dense ``np.linalg.solve`` per step in a
+1. essize's solver (``network.solve``): with numba, the compiled per-step Newton
+   (``essize._netkernel``), steps per second and the whole day, best of ``REPEATS``;
+2. the batched NumPy iteration it replaced, which stays the reference
+   (``network.reference_path()``), once: its time and the largest voltage difference
+   between the two over the day;
+3. the baseline: the same Newton iteration with one dense ``np.linalg.solve`` per step in a
    Python loop (``network._solve_chunk(..., dense=True)`` one step at a time), on the first
    3,000 steps of the day;
-3. the ratio, and the energy balance residual of the day.
+4. the ratio, and the energy balance residual of the day.
 
-Aim: a whole service day at 1 s under 5 s on one core. Pins BLAS to one thread.
+Aim (issue #15, item 1): a whole service day at 1 s under 1.5 s on one core, at least 50x
+the dense per-step baseline of the same run, results equal to the reference's to 1e-9 V.
+Pins BLAS to one thread.
 """
 
 from __future__ import annotations
@@ -64,11 +68,22 @@ def main() -> None:
     eb = res.energy_balance(fleet.dt_s)
     print(f"day: {n_steps:,} steps x {n_trains} trains ({int(np.isfinite(fleet.km).sum(1).max())}"
           f" in service at most), {len(model.x_m)} substations")
-    print(f"batched Newton: {t_batch:.2f} s for the day, {n_steps / t_batch:,.0f} steps/s, "
-          f"{res.iterations.mean():.1f} iterations per step; aim < 5 s "
+    label = "compiled per-step Newton" if network._use_kernel() else "batched Newton"
+    print(f"{label}: {t_batch:.2f} s for the day, {n_steps / t_batch:,.0f} steps/s, "
+          f"{res.iterations.mean():.1f} iterations per step; aim < 1.5 s "
           f"(best of {REPEATS}: {', '.join(f'{t:.2f}' for t in times)} s)")
     print(f"  energy balance residual {eb['residual_relative']:.1e}; burnt "
           f"{eb['resistor_kwh']:,.0f} kWh, losses {eb['losses_kwh']:,.0f} kWh")
+    if network._use_kernel():
+        with network.reference_path():
+            t0 = time.perf_counter()
+            ref = network.solve(model, fleet.km, track, p, t_s=fleet.t_s)
+            t_ref = time.perf_counter() - t0
+        diff = float(np.nanmax(np.abs(res.v_nodes - ref.v_nodes)))
+        eb_ref = ref.energy_balance(fleet.dt_s)
+        print(f"batched NumPy iteration (the reference): {t_ref:.2f} s for the day = "
+              f"{t_ref / t_batch:.1f}x the kernel; largest voltage difference {diff:.1e} V "
+              f"(aim 1e-9 V); its residual {eb_ref['residual_relative']:.1e}")
     km = np.where(np.isfinite(fleet.km), fleet.km * 1e3, model.x_m[0])[:BASELINE_STEPS]
     pb = np.where(np.isfinite(fleet.km), p, 0.0)[:BASELINE_STEPS]
     tb = track[:BASELINE_STEPS]
@@ -81,7 +96,7 @@ def main() -> None:
     rate_batch = n_steps / t_batch
     print(f"baseline, one dense solve per step in a loop: {rate_loop:,.0f} steps/s "
           f"(first {BASELINE_STEPS:,} steps; the day would take {n_steps / rate_loop:.1f} s)")
-    print(f"ratio batched / baseline: {rate_batch / rate_loop:.1f}x")
+    print(f"ratio essize / baseline: {rate_batch / rate_loop:.1f}x (aim 50x)")
 
 
 if __name__ == "__main__":
