@@ -11,10 +11,14 @@ threshold of 800 V (it cycles: it empties and refills in most windows, the hard 
 2. ``essize.profiles.profile`` (what ``essize profile`` computes), once each;
 3. the ratios, with storage to without; the steps the solver was asked for per step of
    the windows (the rest taken from solutions already found, ``network.StepCache``), and
-   the energy the ESS charged.
+   the energy the ESS charged;
+4. a whole service day (``bench/network.py``'s: 70,399 steps at 1 s, day mode, the state of
+   charge carried through the day from its initial value) with and without the same ESS
+   (discharging below 800 V), best of ``DAY_REPEATS`` each.
 
-Aim (network-consistent sizing issue, item 7): the network with one ESS within 1.5x the
-time of the network without. BLAS is pinned to one thread.
+Aims: the network with one ESS within 1.3x the time of the network without (issue #15,
+item 3; 1.5x in the network-consistent sizing issue, item 7), the state of charge cyclic
+over every steady-state window. BLAS is pinned to one thread.
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from essize.sizing import controller_thresholds  # noqa: E402
 from essize.sizing.coupling import simulate_runs  # noqa: E402
 
 REPEATS = 5
+DAY_REPEATS = 3
 
 
 def with_ess(study, discharge_v=None):
@@ -84,9 +89,47 @@ def main() -> None:
         charged = sum(float(r.result.p_ess_w.clip(min=0).sum()) * r.dt_s
                       for r in runs_ess.values()) / 3.6e6
         print(f"one ESS, {label}: network {t_ess:.2f} s = {t_ess / t_plain:.2f}x (aim "
-              f"1.5x), profile {p_ess:.2f} s = {p_ess / p_plain:.2f}x; steps solved "
+              f"1.3x), profile {p_ess:.2f} s = {p_ess / p_plain:.2f}x; steps solved "
               f"{solved / steps:.2f} per window step (and {borrowed / steps:.2f} "
               f"borrowed); charged {charged:.1f} kWh over the windows")
+        gains = [abs(_gain(r)) / float(r.model.ess.e_max_j[0]) for r in runs_ess.values()
+                 if r.periodic]
+        print(f"  cyclic state of charge: largest |end - start| over the {len(gains)} "
+              f"steady-state windows {max(gains):.1e} of the capacity")
+    day_case()
+
+
+def _gain(run) -> float:
+    """The stored energy a window ends with minus what it starts with [J]."""
+    ess = run.model.ess
+    p, e = run.result.p_ess_w[-1, 0], run.result.e_ess_j[:, 0]
+    end = e[-1] + (ess.eta_c[0] * p if p > 0 else p / ess.eta_d[0]) * run.dt_s
+    return float(min(max(end, ess.e_min_j[0]), ess.e_max_j[0]) - e[0])
+
+
+def day_case() -> None:
+    import numpy as np
+    from network import day_study  # bench/network.py
+
+    from essize.timetable import timetable
+
+    plain = day_study()
+    stored = with_ess(plain, 800.0)
+    fleet = timetable(plain).fleets["day"]
+    track = np.where(fleet.direction < 0, 1, 0)
+    p = fleet.p_elec_kw * 1e3
+    out = {}
+    for label, s in (("without", plain), ("with", stored)):
+        model = network.NetworkModel.from_study(s)
+        out[label], res = best_of(lambda m=model: network.solve(
+            m, fleet.km, track, p, dt_s=fleet.dt_s, t_s=fleet.t_s), DAY_REPEATS)
+        if label == "with":
+            eb = res.energy_balance(fleet.dt_s)
+            print(f"  the day with the ESS: charged {eb['ess_charge_kwh']:.1f} kWh, "
+                  f"residual {eb['residual_relative']:.1e}")
+    print(f"a service day ({len(fleet.t_s):,} steps): without storage {out['without']:.2f} s, "
+          f"with one ESS (discharging below 800 V) {out['with']:.2f} s = "
+          f"{out['with'] / out['without']:.2f}x (aim 1.3x; best of {DAY_REPEATS} each)")
 
 
 if __name__ == "__main__":
