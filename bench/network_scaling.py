@@ -2,8 +2,9 @@
 ``python bench/network_scaling.py``).
 
 A 42 km variant of the example metro (its 21 km line twice over, end to end: 32 stations,
-16 substations) in ``timetable.mode: day`` with one period of 4 h (06:00-10:00) at 1 s
-steps, at headways that put about 10 to 60 trains in service. For each, the batched
+16 substations) in ``timetable.mode: day`` with one period of 6 h (06:00-12:00) at 1 s
+steps, at headways that put about 5 to 70 trains in service at most (the mean over the
+period, trains entering service from 06:00, is lower). For each, the batched
 solver's time for the period (best of ``REPEATS``), the train-steps solved (the sum over
 the steps of the trains in service), the time per train-step and per Newton iteration.
 Aim (issue #15, item 2): a time per train-step roughly constant from 10 to 60 trains, i.e.
@@ -26,7 +27,7 @@ from essize.timetable import timetable  # noqa: E402
 
 REPEATS = 3
 LENGTH_KM = 21.0        # the example's line, repeated once beyond its end
-HEADWAYS_S = (1020.0, 510.0, 340.0, 255.0, 204.0, 170.0)
+HEADWAYS_S = (1020.0, 510.0, 340.0, 255.0, 204.0, 170.0, 146.0, 128.0)
 
 
 def _shifted(items: list[dict], keys: tuple[str, ...], name: str | None = None) -> list[dict]:
@@ -54,7 +55,7 @@ def long_study(headway_s: float):
     # the speed limits' 35 km/h terminal approaches at the joint are kept (a slow section
     # mid-line, as at a junction)
     subs = [sub.model_dump(exclude_none=True) for sub in s.supply.substations]
-    period = {"name": "peak", "start_hhmm": "06:00", "end_hhmm": "10:00",
+    period = {"name": "peak", "start_hhmm": "06:00", "end_hhmm": "12:00",
               "headway_s": headway_s, "load_factor": 0.5}
     s = study_with(s, {"line.stations": line["stations"],
                        "line.gradients": line.get("gradients", []),

@@ -10,8 +10,9 @@ does not grow with the number of trains. A loop over the steps in compiled code 
 the arithmetic of each step, its chains unpadded. numba compiles that loop from Python
 source (no C toolchain on the user's machine, wheels for Python 3.11 on PyPI), is widely
 used in scientific Python, and caches the machine code on disk (``cache=True``): the first
-call in a fresh environment compiles for about 10-20 s (measured in the README's benchmark
-section), later processes load it in well under a second.
+call in a fresh environment compiles for about 35 s on a 2-core machine (README, benchmark
+section), later processes load it in about 1.2 s. Every array is passed C-contiguous and
+writeable, so that one compiled variant serves every call.
 
 The iteration is the one of :func:`essize.network._solve_chunk`, law by law and decision by
 decision (same device laws and slopes, the same trust region, corner stops, balance test,

@@ -1121,7 +1121,9 @@ def _kernel_model(model: NetworkModel) -> tuple:
                                   ess.droop_ohm.astype(float)))
     consts = np.array([KINK_V, REGULARISE_S, LOCAL_V, TOL_A, CHOPPER_S, MAX_STEP_V,
                        MIN_SPACING_M, 1.0 / (model.r_track_ohm_per_m * MIN_SPACING_M)])
-    f = np.ascontiguousarray
+    def f(a: np.ndarray, dtype: type = float) -> np.ndarray:
+        return np.require(a, dtype, ["C", "W"])
+
     return (f(bond_x[order_b], dtype=float), f(order_b, dtype=np.int64),
             int(np.flatnonzero(order_b == 0)[0]), len(model.x_m), model.n_ess,
             f(model.u0_v, dtype=float), f(model.r_ohm, dtype=float),
@@ -1161,16 +1163,17 @@ def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
         if n_e:
             caps_k[:] = model.ess.p_max_w[None, :, None]
     else:
-        caps_k = np.ascontiguousarray(np.broadcast_to(caps, (n_steps, n_e, 2)), dtype=float)
+        caps_k = np.array(np.broadcast_to(caps, (n_steps, n_e, 2)), dtype=float, order="C")
     iterations = np.zeros(n_steps, dtype=np.int64)
     status = np.zeros(n_steps, dtype=np.int64)
     losses = np.zeros(n_steps)
     i_dev = np.empty((n_steps, n))
     xb, order_b, rank0, n_s, n_e, *rest, consts = _kernel_model(model)
     cold = _start(model, 1, n)[0]
-    _netkernel.solve_steps(np.ascontiguousarray(x, dtype=float),
-                           np.ascontiguousarray(track, dtype=np.int64),
-                           np.ascontiguousarray(p, dtype=float), v, order, src, warm, lev,
+    # writeable C arrays throughout: numba compiles a variant per layout and read-only flag
+    _netkernel.solve_steps(np.require(x, float, ["C", "W"]),
+                           np.require(track, np.int64, ["C", "W"]),
+                           np.require(p, float, ["C", "W"]), v, order, src, warm, lev,
                            caps_k, bool(clip), cold, xb, order_b, rank0, n_s, n_e, *rest,
                            consts, float(tol_v), int(max_iter), iterations, status, losses,
                            i_dev)
