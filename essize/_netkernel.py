@@ -474,7 +474,7 @@ def _drew(v, p, n_b, u_max, chop_s):
 def solve_steps(x, track, p, v, order, src, warm, level, caps, clip, cold, xb, order_b, rank0,
                 n_s, n_e, u0, r_s, inv_on, inv_max, inv_droop, e_ch, e_dis, e_droop, r_track,
                 u_max, u_full, u_zero, c, tol_v, max_iter, iterations, status, losses,
-                i_final):
+                i_final, seq, e_out):
     """Every step of a stack (rows of x, track, p (T, n_tr) [m, -, W]; v (T, n) [V] the
     start, overwritten by the solution; level (T,) the floating level where the step
     floats, else NaN; caps (T, n_e, 2) [W]) as network._solve_chunk does it: the Newton
@@ -483,7 +483,15 @@ def solve_steps(x, track, p, v, order, src, warm, level, caps, clip, cold, xb, o
     there with the limit. Steps are taken in the order ``order``; a step with sources
     ``src`` (two earlier steps, else -1) starts from their mean (network._two_pass).
     Fills ``iterations``, ``status`` (OK or FAILED), ``losses`` [W] and ``i_final``
-    (T, n), the currents at the solution with the chopper's limit [A]."""
+    (T, n), the currents at the solution with the chopper's limit [A]. ``level`` (T, 4):
+    by caps pattern, 2 (charging open) + (discharging open).
+
+    ``seq[0]`` = 1: one ESS followed through the steps in order (network._solve_storage_seq):
+    each step's caps from the energy at its start (``seq``: 1, P_max [W], E_min, E_max [J],
+    eta_c, eta_d, dt [s], slack [J], E_0 [J]; a side open while there is room beyond the
+    slack), written to ``caps``; a step that would overfill (overdraw) is solved again,
+    from its solution, with both powers cut to the room left and the energy clipped to the
+    bound (network._solve_with_storage); ``e_out`` the energy at each step's start [J]."""
     n_tr = x.shape[1]
     n_b = len(xb)
     n = n_b + n_tr
@@ -514,9 +522,14 @@ def solve_steps(x, track, p, v, order, src, warm, level, caps, clip, cold, xb, o
     geo = np.zeros(3, dtype=np.int64)
     g_diag = np.zeros(max(n_tr, 1))
     v_star = np.zeros(max(n_tr, 1))
+    e = seq[8]
     for t in order:
         if src[t, 0] >= 0:
             v[t] = 0.5 * (v[src[t, 0]] + v[src[t, 1]])
+        if seq[0] > 0:
+            e_out[t] = e
+            caps[t, 0, 0] = seq[1] if e < seq[3] - seq[7] else 0.0
+            caps[t, 0, 1] = seq[1] if e > seq[2] + seq[7] else 0.0
         n_sec, n_idle = _setup(x[t], track[t], xb, order_b, n_b, r_track, c, st, sg, cnt,
                                g_l, g_r, g_dir, sec_a, sec_b, sec_g, idle)
         geo[0], geo[1], geo[2] = n_sec, n_idle, rank0
@@ -531,47 +544,69 @@ def solve_steps(x, track, p, v, order, src, warm, level, caps, clip, cold, xb, o
         vt = v[t]
         pt = p[t]
         ct = caps[t]
-        floats = np.isfinite(level[t])
         args = (pt, ct, tol_v, max_iter, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop,
                 e_ch, e_dis, e_droop, u_max, u_full, u_zero, c, g_diag, v_star, wk)
-        status[t] = OK
-        its = 0
-        if floats:
-            vt[:] = level[t]
-        else:
-            # the Newton iteration from the start given; a warm start that fails again cold
-            # (with its own chopper pass, network._solve_chunk's again()); then, unless
-            # clip, the chopper passes due: each, where a chopper burnt energy from the
-            # line, the step again from its solution with the limit (cold if that fails)
-            cur_warm, cur_clip = warm[t], clip
-            due = 0 if clip else 1
-            while True:
-                ok, k = _newton(vt, cur_warm, cur_clip, *args)
-                its += k
-                if not ok:
-                    if not cur_warm:
-                        status[t] = FAILED
-                        break
-                    vt[:] = cold
-                    cur_warm = False
-                    if not cur_clip:
-                        due += 1
-                    continue
-                again = False
-                while due > 0:
-                    due -= 1
-                    if _drew(vt, pt, n_b, u_max, c[CHOP]):
-                        again = True
-                        break
-                if not again:
+        for attempt in range(2):
+            its, ok_t = _one_step(vt, warm[t] or attempt > 0, clip, level[t], ct, pt, cold, n_b,
+                                  u_max, c, args)
+            status[t] = OK if ok_t else FAILED
+            iterations[t] = its
+            losses[t] = _losses(vt, n_sec, sec_a, sec_b, sec_g, order_b, idle, n_idle, n_b,
+                                g_stub)
+            _currents(vt, pt, ct, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop, e_ch,
+                      e_dis, e_droop, u_max, u_full, u_zero, g_diag, False, False, True, c,
+                      i_final[t], di)
+            if seq[0] == 0 or not ok_t:
+                break
+            pe = -i_final[t, n_s] * vt[n_s]
+            after = e + (seq[4] * pe if pe > 0 else pe / seq[5]) * seq[6]
+            if attempt == 0 and (after > seq[3] + seq[7] or after < seq[2] - seq[7]):
+                # overfilling (overdrawing): the step again, its powers cut to the room
+                ct[0, 0] = min(seq[1], max(seq[3] - e, 0.0) / (seq[4] * seq[6]))
+                ct[0, 1] = min(seq[1], max(e - seq[2], 0.0) * seq[5] / seq[6])
+                continue
+            e = min(max(after, seq[2]), seq[3]) if attempt > 0 else after
+            break
+
+
+@_jit
+def _one_step(vt, warm, clip, levels, ct, pt, cold, n_b, u_max, c, args):
+    """One step from ``vt`` (in place), as network._solve_chunk: (iterations, converged)."""
+    pattern = (2 if ct[0, 0] > 0 else 0) + (1 if ct[0, 1] > 0 else 0) if ct.shape[0] else 3
+    lev = levels[pattern]
+    its = 0
+    ok_t = True
+    if np.isfinite(lev):
+        vt[:] = lev
+    else:
+        # the Newton iteration from the start given; a warm start that fails again cold
+        # (with its own chopper pass, network._solve_chunk's again()); then, unless
+        # clip, the chopper passes due: each, where a chopper burnt energy from the
+        # line, the step again from its solution with the limit (cold if that fails)
+        cur_warm, cur_clip = warm, clip
+        due = 0 if clip else 1
+        while True:
+            ok, k = _newton(vt, cur_warm, cur_clip, *args)
+            its += k
+            if not ok:
+                if not cur_warm:
+                    ok_t = False
                     break
-                cur_warm, cur_clip = True, True
-        iterations[t] = its
-        losses[t] = _losses(vt, n_sec, sec_a, sec_b, sec_g, order_b, idle, n_idle, n_b,
-                            g_stub)
-        _currents(vt, pt, ct, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop, e_ch,
-                  e_dis, e_droop, u_max, u_full, u_zero, g_diag, False, False, True, c,
-                  i_final[t], di)
+                vt[:] = cold
+                cur_warm = False
+                if not cur_clip:
+                    due += 1
+                continue
+            again = False
+            while due > 0:
+                due -= 1
+                if _drew(vt, pt, n_b, u_max, c[CHOP]):
+                    again = True
+                    break
+            if not again:
+                break
+            cur_warm, cur_clip = True, True
+    return its, ok_t
 
 
 @_jit

@@ -554,12 +554,19 @@ def solve(model: NetworkModel, km: np.ndarray, track: np.ndarray, p_demand_w: np
         return _expand(_join(parts), full, keep)
     if dt_s is None:
         raise ValueError("dt_s is needed to follow the ESS state of charge")
-    cache = cache or StepCache(len(x))
-    if model.n_ess == 1 and _use_kernel() and len(x) == cache.period:
-        res = _solve_storage_one(model, x, track, p, dt_s, tol_v, max_iter, t_s, e0_j, cache,
-                                 periodic)
+    if model.n_ess == 1 and _use_kernel():
+        if (cache is None or (not periodic and cache.known is None)
+                or len(x) != cache.period):
+            # a run solved once (a day, a window repeated): step by step
+            res = _solve_storage_seq(model, x, track, p, dt_s, tol_v, max_iter, t_s, e0_j)
+            if cache is not None:
+                cache.solved_steps += len(x)
+            return _expand(res, full, keep)
+        res = _solve_storage_one(model, x, track, p, dt_s, tol_v, max_iter, t_s, e0_j,
+                                 cache, periodic)
         if res is not None:
             return _expand(res, full, keep)
+    cache = cache or StepCache(len(x))
     res = _solve_with_storage(model, x, track, p, dt_s, tol_v, max_iter, t_s, e0_j, cache)
     return _expand(_masked(res, on), full, keep)
 
@@ -1137,17 +1144,26 @@ def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
                           p: np.ndarray, tol_v: float, max_iter: int, offset: int | np.ndarray,
                           t_s: np.ndarray | None, caps: np.ndarray | None,
                           v0: np.ndarray | None, clip: bool,
-                          plan: tuple[np.ndarray, np.ndarray] | None = None
-                          ) -> NetworkResult:
+                          plan: tuple[np.ndarray, np.ndarray] | None = None,
+                          seq: tuple | None = None) -> NetworkResult:
     """:func:`_solve_chunk` by the compiled per-step kernel (:mod:`essize._netkernel`):
     the same iteration step by step, the same results to rounding. ``plan``: the order
     of the steps and each one's two source steps whose mean it starts from (-1: cold),
-    the warm starts of :func:`_two_pass` in one call (``v0`` then unused)."""
+    the warm starts of :func:`_two_pass` in one call (``v0`` then unused). ``seq``: one
+    ESS followed step by step (:func:`_solve_storage_seq`), as (dt_s, e0_j)."""
     n_steps, n_tr = x.shape
     n = model.n_bond + n_tr
-    floats, level = _floating(model, p, caps)
-    lev = np.full(n_steps, np.nan)
-    lev[floats] = level
+    lev = np.full((n_steps, 4), np.nan)      # by caps pattern (the kernel's solve_steps)
+    if seq is None:
+        floats, level = _floating(model, p, caps)
+        lev[floats] = level[:, None]
+    else:
+        p_max = model.ess.p_max_w
+        for k, pattern in enumerate(((0.0, 0.0), (0.0, 1.0), (1.0, 0.0), (1.0, 1.0))):
+            c_k = np.broadcast_to(np.stack([p_max * pattern[0], p_max * pattern[1]], axis=-1),
+                                  (n_steps, model.n_ess, 2))
+            floats, level = _floating(model, p, c_k)
+            lev[floats, k] = level
     if plan is not None:
         order, src = plan
         v = _start(model, n_steps, n)
@@ -1169,6 +1185,14 @@ def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
     losses = np.zeros(n_steps)
     i_dev = np.empty((n_steps, n))
     xb, order_b, rank0, n_s, n_e, *rest, consts = _kernel_model(model)
+    e_out = np.zeros(n_steps)
+    seq_k = np.zeros(9)
+    if seq is not None:
+        ess, (dt_s, e0) = model.ess, seq
+        seq_k[:] = (1.0, ess.p_max_w[0], ess.e_min_j[0], ess.e_max_j[0], ess.eta_c[0],
+                    ess.eta_d[0], dt_s, 1e-9 * ess.e_max_j[0], e0)
+        src = np.stack([np.arange(n_steps) - 1] * 2, axis=1)     # from the step before
+        warm = src[:, 0] >= 0
     cold = _start(model, 1, n)[0]
     # writeable C arrays throughout: numba compiles a variant per layout and read-only flag
     _netkernel.solve_steps(np.require(x, float, ["C", "W"]),
@@ -1176,14 +1200,35 @@ def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
                            np.require(p, float, ["C", "W"]), v, order, src, warm, lev,
                            caps_k, bool(clip), cold, xb, order_b, rank0, n_s, n_e, *rest,
                            consts, float(tol_v), int(max_iter), iterations, status, losses,
-                           i_dev)
+                           i_dev, seq_k, e_out)
     failed = np.flatnonzero(status != 0)
     if len(failed):
         rank = np.empty(n_steps, dtype=int)
         rank[order] = np.arange(n_steps)
         row = int(failed[np.argmin(rank[failed])])     # the first one solved
         _not_converged(offset, row, t_s, max_iter)
-    return _results(model, _KnownLosses(losses), v, p, iterations.astype(int), caps, i_dev)
+    res = _results(model, _KnownLosses(losses), v, p, iterations.astype(int), caps_k, i_dev)
+    if seq is not None:
+        res = _with_stored(res, e_out[:, None])
+    return res
+
+
+def _solve_storage_seq(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
+                       dt_s: float, tol_v: float, max_iter: int, t_s: np.ndarray | None,
+                       e0_j: np.ndarray | None) -> NetworkResult:
+    """A run with one ESS followed step by step in one compiled call: each step solved
+    once with the caps its stored energy gives (a side open while there is room), from
+    the step before's solution, and a step that would overfill (overdraw) solved again with
+    its powers cut to the room left: the rule of :func:`_solve_with_storage`, one step at
+    a time (a day-mode run, or a window solved once; a periodic window's cyclic start is
+    found by :func:`_solve_storage_one`, whose cache its passes share)."""
+    e0 = float(model.ess.e0_j[0] if e0_j is None
+               else np.asarray(e0_j, dtype=float).reshape(-1)[0])
+    caps = np.zeros((len(x), 1, 2))
+    on = track != IDLE_TRACK
+    res = _solve_chunk_compiled(model, x, track, p, tol_v, max_iter, 0, t_s, caps, None,
+                                False, seq=(float(dt_s), e0))
+    return _masked(res, on)
 
 
 def _warm_plan(n_steps: int) -> tuple[np.ndarray, np.ndarray]:

@@ -168,7 +168,9 @@ def _assert_same_storage_run(fast, ref, e_max_j: float) -> None:
 @pytest.mark.parametrize("start", ["full", "empty", "half"])
 def test_one_ess_walk_equals_the_general_storage_solver(sat_model, start: str) -> None:
     """Drawing, braking, drawing lightly: the storage fills, empties and reopens; the walk
-    (open solution, then only the steps it asks for) gives the general solver's run."""
+    (open solution, then only the steps it asks for) and the step-by-step kernel
+    (network._solve_storage_seq, what a run solved once takes) give the general solver's
+    run."""
     n = 30
     p = np.concatenate([np.full(n, 2.5e6), np.full(n, -1e6), np.full(n, 0.3e6),
                         np.full(n, -1e6), np.full(n, 2.5e6), np.full(n, -0.2e6)])[:, None]
@@ -176,12 +178,15 @@ def test_one_ess_walk_equals_the_general_storage_solver(sat_model, start: str) -
     ess = sat_model.ess
     e0 = {"full": ess.e_max_j, "empty": ess.e_min_j, "half": ess.e0_j}[start]
     cache = network.StepCache(len(p))
-    fast = solve(sat_model, km, track, p, dt_s=0.1, e0_j=e0, cache=cache)
+    walk = network._solve_storage_one(sat_model, km * 1e3, track, p, 0.1, 1e-6, 100, None,
+                                      e0, cache, False)
+    seq = solve(sat_model, km, track, p, dt_s=0.1, e0_j=e0)      # step by step
     with network.reference_path():
         ref = solve(sat_model, km, track, p, dt_s=0.1, e0_j=e0)
-    _assert_same_storage_run(fast, ref, float(ess.e_max_j[0]))
-    assert fast.e_ess_j.max() >= ess.e_max_j[0] * (1 - 1e-9)
-    assert fast.e_ess_j.min() <= ess.e_min_j[0] * (1 + 1e-9)
+    for fast in (walk, seq):
+        _assert_same_storage_run(fast, ref, float(ess.e_max_j[0]))
+        assert fast.e_ess_j.max() >= ess.e_max_j[0] * (1 - 1e-9)
+        assert fast.e_ess_j.min() <= ess.e_min_j[0] * (1 + 1e-9)
     # the open solution once, and only the steps at a bound or overfilling again
     assert cache.solved_steps < 1.6 * len(p)
 
