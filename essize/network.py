@@ -1191,8 +1191,10 @@ def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
         ess, (dt_s, e0) = model.ess, seq
         seq_k[:] = (1.0, ess.p_max_w[0], ess.e_min_j[0], ess.e_max_j[0], ess.eta_c[0],
                     ess.eta_d[0], dt_s, 1e-9 * ess.e_max_j[0], e0)
-        src = np.stack([np.arange(n_steps) - 1] * 2, axis=1)     # from the step before
-        warm = src[:, 0] >= 0
+        # every step cold, as the stacked solver's stacks: a start from the step before
+        # can land a step whose solution is not unique (a chopper at its limit) elsewhere
+        src = np.full((n_steps, 2), -1, dtype=np.int64)
+        warm = np.zeros(n_steps, dtype=bool)
     cold = _start(model, 1, n)[0]
     # writeable C arrays throughout: numba compiles a variant per layout and read-only flag
     _netkernel.solve_steps(np.require(x, float, ["C", "W"]),
@@ -1217,8 +1219,8 @@ def _solve_storage_seq(model: NetworkModel, x: np.ndarray, track: np.ndarray, p:
                        dt_s: float, tol_v: float, max_iter: int, t_s: np.ndarray | None,
                        e0_j: np.ndarray | None) -> NetworkResult:
     """A run with one ESS followed step by step in one compiled call: each step solved
-    once with the caps its stored energy gives (a side open while there is room), from
-    the step before's solution, and a step that would overfill (overdraw) solved again with
+    once with the caps its stored energy gives (a side open while there is room), from a
+    cold start, and a step that would overfill (overdraw) solved again, from there, with
     its powers cut to the room left: the rule of :func:`_solve_with_storage`, one step at
     a time (a day-mode run, or a window solved once; a periodic window's cyclic start is
     found by :func:`_solve_storage_one`, whose cache its passes share)."""
