@@ -85,7 +85,7 @@ def _threshold(v, on_v, droop, cap, sign, kink):
     return sign * i_lin, -d_ramp / droop
 
 
-@_jit
+@_inline
 def _currents(v, p, caps, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop, e_ch, e_dis,
               e_droop, u_max, u_full, u_zero, g_diag, use_slopes, near, clip, c, i_out,
               d_out):
@@ -233,7 +233,7 @@ def _setup(x, track, xb, order_b, n_b, r_track, c, st, sg, cnt, g_l, g_r, g_dir,
     return n_sec, n_idle
 
 
-@_jit
+@_inline
 def _matvec(v, n_sec, sec_a, sec_b, sec_g, order_b, idle, n_idle, n_b, g_stub, out):
     """L V [A] (chains.Chains.matvec): what each node sends into the conductors."""
     out[:] = 0.0
@@ -264,7 +264,7 @@ def _losses(v, n_sec, sec_a, sec_b, sec_g, order_b, idle, n_idle, n_b, g_stub):
     return total + g_stub * stubs
 
 
-@_jit
+@_inline
 def _lin_solve(d, rhs, n_b, order_b, rank0, st, sg, cnt, g_l, g_r, g_dir, idle, n_idle,
                g_stub, y, cp, rd, ru, rl, rr, out):
     """Solve (L + diag(d)) out = rhs: the trains eliminated along each path (Thomas, three
