@@ -10,7 +10,7 @@ does not grow with the number of trains. A loop over the steps in compiled code 
 the arithmetic of each step, its chains unpadded. numba compiles that loop from Python
 source (no C toolchain on the user's machine, wheels for Python 3.11 on PyPI), is widely
 used in scientific Python, and caches the machine code on disk (``cache=True``): the first
-call in a fresh environment compiles for about 35 s on a 2-core machine (README, benchmark
+call in a fresh environment compiles for about 40 s on a 2-core machine (README, benchmark
 section), later processes load it in about 1.2 s. Every array is passed C-contiguous and
 writeable, so that one compiled variant serves every call.
 
