@@ -537,7 +537,10 @@ def solve(model: NetworkModel, km: np.ndarray, track: np.ndarray, p_demand_w: np
     windows of steps are solved together with each ESS's availability (room to charge,
     energy to discharge) as at the window's start; where a state of charge would leave its
     window, the steps before are kept, the step that saturates is solved again with the
-    ESS's power cut to what fits, and the next window starts after it.
+    ESS's power cut to what fits, and the next window starts after it. With one ESS and
+    the compiled kernel, the same rule by a cheaper route: a run solved once step by step
+    (:func:`_solve_storage_seq`), a window whose passes share ``cache`` by the walk of
+    :func:`_solve_storage_one`.
     """
     full, (model, keep) = model, _node_view(model)
     km = np.asarray(km, dtype=float)
