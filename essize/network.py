@@ -47,10 +47,12 @@ out). Converged when a step's largest voltage update is below ``tol_v``; otherwi
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from essize import _netkernel
 from essize.chains import Chains
 from essize.chains import subset as _subset_chains
 from essize.config import Rectifier, RectifierRating, Study, SubstationSite
@@ -518,7 +520,7 @@ def _device_currents(model: NetworkModel, v: np.ndarray, p: np.ndarray, n_sub: i
 def solve(model: NetworkModel, km: np.ndarray, track: np.ndarray, p_demand_w: np.ndarray,
           *, dt_s: float | None = None, tol_v: float = 1e-6, max_iter: int = 100,
           t_s: np.ndarray | None = None, e0_j: np.ndarray | None = None,
-          cache: StepCache | None = None) -> NetworkResult:
+          cache: StepCache | None = None, periodic: bool = False) -> NetworkResult:
     """Solve the network at every time step.
 
     km : train chainages [km] (steps, trains), NaN when out of service;
@@ -527,13 +529,18 @@ def solve(model: NetworkModel, km: np.ndarray, track: np.ndarray, p_demand_w: np
     storage (its state of charge couples the steps); t_s : times, for messages;
     e0_j : stored energy of each ESS at the start [J] (default its soc_initial);
     cache : a :class:`StepCache` of these same inputs, kept across calls that differ only
-    in ``e0_j`` (as the passes for a cyclic state of charge do).
+    in ``e0_j`` (as the passes for a cyclic state of charge do); periodic : with one ESS
+    (and the compiled kernel), start from the stored energy that the window ends with
+    (:func:`_solve_storage_one`) instead of ``e0_j``.
 
     Without storage all steps are independent and solved together in chunks. With storage,
     windows of steps are solved together with each ESS's availability (room to charge,
     energy to discharge) as at the window's start; where a state of charge would leave its
     window, the steps before are kept, the step that saturates is solved again with the
-    ESS's power cut to what fits, and the next window starts after it.
+    ESS's power cut to what fits, and the next window starts after it. With one ESS and
+    the compiled kernel, the same rule by a cheaper route: a run solved once step by step
+    (:func:`_solve_storage_seq`), a window whose passes share ``cache`` by the walk of
+    :func:`_solve_storage_one`.
     """
     full, (model, keep) = model, _node_view(model)
     km = np.asarray(km, dtype=float)
@@ -550,8 +557,20 @@ def solve(model: NetworkModel, km: np.ndarray, track: np.ndarray, p_demand_w: np
         return _expand(_join(parts), full, keep)
     if dt_s is None:
         raise ValueError("dt_s is needed to follow the ESS state of charge")
-    res = _solve_with_storage(model, x, track, p, dt_s, tol_v, max_iter, t_s, e0_j,
-                              cache or StepCache(len(x)))
+    if model.n_ess == 1 and _use_kernel():
+        if (cache is None or (not periodic and cache.known is None)
+                or len(x) != cache.period):
+            # a run solved once (a day, a window repeated): step by step
+            res = _solve_storage_seq(model, x, track, p, dt_s, tol_v, max_iter, t_s, e0_j)
+            if cache is not None:
+                cache.solved_steps += len(x)
+            return _expand(res, full, keep)
+        res = _solve_storage_one(model, x, track, p, dt_s, tol_v, max_iter, t_s, e0_j,
+                                 cache, periodic)
+        if res is not None:
+            return _expand(res, full, keep)
+    cache = cache or StepCache(len(x))
+    res = _solve_with_storage(model, x, track, p, dt_s, tol_v, max_iter, t_s, e0_j, cache)
     return _expand(_masked(res, on), full, keep)
 
 
@@ -568,7 +587,7 @@ _TRAIN_FIELDS = ("v_train_v", "p_demand_w", "p_train_w", "p_resistor_w", "p_curt
 def _solve_compact(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
                    on: np.ndarray, tol_v: float, max_iter: int, offset: int | np.ndarray,
                    t_s: np.ndarray | None, caps: np.ndarray | None = None,
-                   v0: np.ndarray | None = None) -> NetworkResult:
+                   v0: np.ndarray | None = None, plan: bool = False) -> NetworkResult:
     """Solve a chunk with only as many train nodes as the chunk has trains in service at
     once: each step's trains in service come first, the rest are dropped (they draw
     nothing); results are put back in the trains' own columns (NaN voltage, zero power
@@ -584,6 +603,10 @@ def _solve_compact(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.
         if start is None and caps is None:
             return _two_pass(model, x, track, p, tol_v, max_iter, offset, t_s)
         stacked = None if caps is None else np.broadcast_to(caps, (n_steps, *caps.shape))
+        if plan and start is None and _use_kernel():   # the warm starts of _two_pass
+            steps = np.asarray(offset) if np.ndim(offset) else offset + np.arange(n_steps)
+            return _solve_chunk_compiled(model, x, track, p, tol_v, max_iter, steps, t_s,
+                                         stacked, None, False, plan=_warm_plan(n_steps))
         if start is not None:
             start = np.where(np.isfinite(start), start, 0.98 * float(np.min(model.u0_v)))
         return _solve_chunk(model, x, track, p, tol_v, max_iter, offset, t_s, stacked,
@@ -616,6 +639,9 @@ def _two_pass(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarr
     iterations); the every-other steps are solved the same way, recursively."""
     n_steps = len(x)
     steps = np.asarray(offset) if np.ndim(offset) else offset + np.arange(n_steps)
+    if _use_kernel():
+        return _solve_chunk_compiled(model, x, track, p, tol_v, max_iter, steps, t_s, None,
+                                     None, False, plan=_warm_plan(n_steps))
     if n_steps < WARM_START_MIN_STEPS:
         return _solve_chunk(model, x, track, p, tol_v, max_iter, steps, t_s, None)
     ev, od = slice(0, None, 2), slice(1, None, 2)
@@ -679,6 +705,27 @@ class StepCache:
         self._steps: dict[tuple[int, bytes], NetworkResult] = {}
         self.solved_steps = 0     # steps the solver was asked for (statistics)
         self.borrowed_steps = 0   # steps taken from another pattern's solution
+        # one ESS (network._solve_storage_one): every step with both sides open, and the
+        # steps solved with other caps (their caps, stored energy and fields)
+        self._open: dict[str, np.ndarray] | None = None
+        self.known: dict | None = None
+
+    def open_solution(self, model: NetworkModel, x: np.ndarray, track: np.ndarray,
+                      p: np.ndarray, tol_v: float, max_iter: int, t_s: np.ndarray | None
+                      ) -> dict[str, np.ndarray]:
+        """Every step of the window with every ESS side open at its rating, solved once
+        in one batch (the warm starts of the network without storage)."""
+        if self._open is None:
+            caps = np.stack([model.ess.p_max_w, model.ess.p_max_w], axis=-1)
+            on = track != IDLE_TRACK
+            parts = [_solve_compact(model, x[s:s + CHUNK_STEPS], track[s:s + CHUNK_STEPS],
+                                    p[s:s + CHUNK_STEPS], on[s:s + CHUNK_STEPS], tol_v,
+                                    max_iter, s, t_s, caps, plan=True)
+                     for s in range(0, len(x), CHUNK_STEPS)]
+            res = _join(parts)
+            self.solved_steps += len(x)
+            self._open = {f: getattr(res, f) for f in NetworkResult.__dataclass_fields__}
+        return self._open
 
     def stack(self, model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
               tol_v: float, max_iter: int, t_s: np.ndarray | None, k: int, end: int,
@@ -766,12 +813,14 @@ class StepCache:
         if res is None:
             if v0 is not None:   # a train out of service has no voltage (NaN)
                 v0 = np.where(np.isfinite(v0), v0, 0.98 * float(np.min(model.u0_v)))
-            # one step alone: the dense solve costs less per iteration than the chain
-            # elimination's set-up (the same Newton iteration; 5.4 against 9.3 ms a step
-            # on the example, solutions within 1.3e-10 V)
+            # one step alone: the compiled kernel where there is one, else the dense
+            # solve, which costs less per iteration than the chain elimination's set-up
+            # (the same Newton iteration; 5.4 against 9.3 ms a step on the example,
+            # solutions within 1.3e-10 V)
             res = self._steps[key] = _solve_chunk(model, x[k:k + 1], track[k:k + 1],
                                                   p[k:k + 1], tol_v, max_iter, k, t_s,
-                                                  caps[None], dense=True, v0=v0)
+                                                  caps[None], dense=not _use_kernel(),
+                                                  v0=v0)
             self.solved_steps += 1
         return res
 
@@ -828,6 +877,88 @@ def _solve_with_storage(model: NetworkModel, x: np.ndarray, track: np.ndarray,
     return _join(parts)
 
 
+STORAGE_ROUNDS = 20   # rounds of solving the steps a state-of-charge walk asks for
+
+
+def _solve_storage_one(model: NetworkModel, x: np.ndarray, track: np.ndarray,
+                       p: np.ndarray, dt_s: float, tol_v: float, max_iter: int,
+                       t_s: np.ndarray | None, e0_j: np.ndarray | None, cache: StepCache,
+                       periodic: bool) -> NetworkResult | None:
+    """A window with one ESS, as :func:`_solve_with_storage` keeps it, from far fewer
+    solves: every step is solved once with both sides of the ESS open (in one batch, as
+    the network without storage); the state of charge is then walked through the window
+    (:func:`essize._netkernel.soc_walk`), and only the steps where the walk finds a side
+    closed that the open solution uses, or the storage overfilling (overdrawing), are
+    solved with their own caps, the walk repeated with their energies until it asks for
+    no new step. A step's solution depends on the caps only, not on the stored energy
+    (:class:`StepCache`), so this is the same run. ``periodic``: start from the energy e0
+    the window ends with (bisection on the walk, whose end rises with e0 at a slope of at
+    most 1, :func:`essize._netkernel.periodic_start`), exact where the walk is: the
+    storage's own solutions of every step it needs are solved (and the result checked by
+    :func:`simulate_fleet`). None where the walk does not settle (then the general path)."""
+    ess = model.ess
+    open_ = cache.open_solution(model, x, track, p, tol_v, max_iter, t_s)
+    on = track != IDLE_TRACK
+    pf = open_["p_ess_w"][:, 0]
+    de_free = np.where(pf > 0, ess.eta_c[0] * pf, pf / ess.eta_d[0]) * dt_s
+    ve = open_["v_ess_v"]
+    i_c = _threshold_device(ve, ess.v_ch, ess.droop_ohm, ess.p_max_w, -1.0)[0][:, 0]
+    i_d = _threshold_device(ve, ess.v_dis, ess.droop_ohm, ess.p_max_w, 1.0)[0][:, 0]
+    uses_c, uses_d = np.abs(i_c) > TOL_A, np.abs(i_d) > TOL_A
+    n = len(x)
+    scal = (float(ess.p_max_w[0]), float(ess.e_min_j[0]), float(ess.e_max_j[0]),
+            float(ess.eta_c[0]), float(ess.eta_d[0]), float(dt_s),
+            float(1e-9 * ess.e_max_j[0]))
+    known = cache.known
+    if known is None:
+        known = cache.known = {"mask": np.zeros(n, dtype=bool), "de": np.zeros(n),
+                               "caps": np.zeros((n, 2)), "fields": {}}
+    caps = np.empty((n, 2))
+    kind = np.empty(n, dtype=np.int64)
+    e_s = np.empty(n)
+    need = np.empty(n, dtype=bool)
+    e0 = float(ess.e0_j[0] if e0_j is None else np.asarray(e0_j, dtype=float).reshape(-1)[0])
+    for _ in range(STORAGE_ROUNDS):
+        if periodic:
+            e0 = float(_netkernel.periodic_start(
+                de_free, uses_c, uses_d, known["mask"], known["de"], known["caps"], *scal,
+                1e-3 * PERIODIC_TOL * scal[2], 200))
+        _netkernel.soc_walk(e0, de_free, uses_c, uses_d, known["mask"], known["de"],
+                            known["caps"], *scal, caps, kind, e_s, need)
+        rows = np.flatnonzero(need)
+        if not len(rows):
+            break
+        v0 = _view_nodes(open_, rows)
+        v0 = np.where(np.isfinite(v0), v0, 0.98 * float(np.min(model.u0_v)))
+        solved = _masked(_solve_chunk(model, x[rows], track[rows], p[rows], tol_v, max_iter,
+                                      rows, t_s, caps[rows][:, None, :], v0=v0), on[rows])
+        cache.solved_steps += len(rows)
+        pe = solved.p_ess_w[:, 0]
+        known["de"][rows] = np.where(pe > 0, ess.eta_c[0] * pe, pe / ess.eta_d[0]) * dt_s
+        known["caps"][rows] = caps[rows]
+        known["mask"][rows] = True
+        for f in NetworkResult.__dataclass_fields__:
+            a = getattr(solved, f)
+            store = known["fields"].setdefault(f, np.zeros((n, *a.shape[1:]), dtype=a.dtype))
+            store[rows] = a
+    else:
+        return None
+    out = {f: a.copy() for f, a in open_.items()}
+    moved = kind != 0
+    for f, a in out.items():
+        if moved.any():
+            a[moved] = known["fields"][f][moved]
+    cache.borrowed_steps += int((~moved).sum())
+    out["e_ess_j"] = e_s[:, None].copy()
+    return NetworkResult(**out)
+
+
+def _view_nodes(fields: dict[str, np.ndarray], rows: np.ndarray) -> np.ndarray:
+    """Node voltages (rows, nodes) [V] of some steps of a result kept as fields."""
+    return np.concatenate([fields["v_sub_v"][rows], fields["v_ess_v"][rows],
+                           fields["v_bond_v"][rows], fields["v_train_v"][rows]], axis=1)
+
+
 def _with_stored(res: NetworkResult, e_start: np.ndarray) -> NetworkResult:
     fields = {f: getattr(res, f) for f in NetworkResult.__dataclass_fields__}
     fields["e_ess_j"] = e_start
@@ -861,6 +992,18 @@ def _solve_chunk(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.nd
     reverses the previous one) and keeps voltages positive. Converged when the largest
     update of a step is below ``tol_v``, or every node's current balances to ``TOL_A``.
     """
+    if not dense and _use_kernel():
+        return _solve_chunk_compiled(model, x, track, p, tol_v, max_iter, offset, t_s, caps,
+                                     v0, clip)
+    return _solve_chunk_numpy(model, x, track, p, tol_v, max_iter, offset, t_s, caps,
+                              dense, v0, clip)
+
+
+def _solve_chunk_numpy(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
+                       tol_v: float, max_iter: int, offset: int, t_s: np.ndarray | None,
+                       caps: np.ndarray | None, dense: bool, v0: np.ndarray | None,
+                       clip: bool) -> NetworkResult:
+    """The batched NumPy iteration of :func:`_solve_chunk` (the reference)."""
     n_steps, n_tr = x.shape
     n_sub = model.n_bond
     n = n_sub + n_tr
@@ -945,6 +1088,168 @@ def _solve_chunk(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.nd
         if len(drew):
             again(drew, v[drew], True)
     return _results(model, ops, v, p, iterations, caps)
+
+
+_KERNEL = [True]   # the compiled per-step Newton (essize._netkernel) where numba is there
+
+
+def _use_kernel() -> bool:
+    return _netkernel.AVAILABLE and _KERNEL[0]
+
+
+@contextmanager
+def reference_path():
+    """Within this block, the network is solved by the batched NumPy iteration (the
+    reference the compiled kernel is tested against) even where numba is installed."""
+    before = _KERNEL[0]
+    _KERNEL[0] = False
+    try:
+        yield
+    finally:
+        _KERNEL[0] = before
+
+
+@dataclass(frozen=True)
+class _KnownLosses:
+    """Conductor losses per step computed by the kernel, in the place of the operators'
+    ``losses`` for :func:`_results`."""
+
+    p_loss_w: np.ndarray
+
+    def losses(self, v: np.ndarray) -> np.ndarray:
+        return self.p_loss_w
+
+
+def _kernel_model(model: NetworkModel) -> tuple:
+    """The model's arrays and constants as the kernel takes them (essize._netkernel)."""
+    bond_x = model.bond_x_m
+    order_b = np.argsort(bond_x, kind="stable")
+    ess = model.ess
+    empty = np.zeros(0)
+    e_ch, e_dis, e_droop = ((empty,) * 3 if ess is None
+                            else (ess.v_ch.astype(float), ess.v_dis.astype(float),
+                                  ess.droop_ohm.astype(float)))
+    consts = np.array([KINK_V, REGULARISE_S, LOCAL_V, TOL_A, CHOPPER_S, MAX_STEP_V,
+                       MIN_SPACING_M, 1.0 / (model.r_track_ohm_per_m * MIN_SPACING_M)])
+    def f(a: np.ndarray, dtype: type = float) -> np.ndarray:
+        return np.require(a, dtype, ["C", "W"])
+
+    return (f(bond_x[order_b], dtype=float), f(order_b, dtype=np.int64),
+            int(np.flatnonzero(order_b == 0)[0]), len(model.x_m), model.n_ess,
+            f(model.u0_v, dtype=float), f(model.r_ohm, dtype=float),
+            f(model.inv_on_v, dtype=float), f(model.inv_max_w, dtype=float),
+            f(model.inv_droop_ohm, dtype=float), f(e_ch), f(e_dis), f(e_droop),
+            float(model.r_track_ohm_per_m), float(model.u_regen_max_v),
+            float(model.u_full_v), float(model.u_zero_v), consts)
+
+
+def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
+                          p: np.ndarray, tol_v: float, max_iter: int, offset: int | np.ndarray,
+                          t_s: np.ndarray | None, caps: np.ndarray | None,
+                          v0: np.ndarray | None, clip: bool,
+                          plan: tuple[np.ndarray, np.ndarray] | None = None,
+                          seq: tuple | None = None) -> NetworkResult:
+    """:func:`_solve_chunk` by the compiled per-step kernel (:mod:`essize._netkernel`):
+    the same iteration step by step, the same results to rounding. ``plan``: the order
+    of the steps and each one's two source steps whose mean it starts from (-1: cold),
+    the warm starts of :func:`_two_pass` in one call (``v0`` then unused). ``seq``: one
+    ESS followed step by step (:func:`_solve_storage_seq`), as (dt_s, e0_j)."""
+    n_steps, n_tr = x.shape
+    n = model.n_bond + n_tr
+    lev = np.full((n_steps, 4), np.nan)      # by caps pattern (the kernel's solve_steps)
+    if seq is None:
+        floats, level = _floating(model, p, caps)
+        lev[floats] = level[:, None]
+    else:
+        p_max = model.ess.p_max_w
+        for k, pattern in enumerate(((0.0, 0.0), (0.0, 1.0), (1.0, 0.0), (1.0, 1.0))):
+            c_k = np.broadcast_to(np.stack([p_max * pattern[0], p_max * pattern[1]], axis=-1),
+                                  (n_steps, model.n_ess, 2))
+            floats, level = _floating(model, p, c_k)
+            lev[floats, k] = level
+    if plan is not None:
+        order, src = plan
+        v = _start(model, n_steps, n)
+        warm = src[:, 0] >= 0
+    else:
+        order, src = np.arange(n_steps), np.full((n_steps, 2), -1, dtype=np.int64)
+        v = (_start(model, n_steps, n) if v0 is None
+             else np.array(v0, dtype=float, order="C", copy=True))
+        warm = np.full(n_steps, v0 is not None)
+    n_e = model.n_ess
+    if caps is None:
+        caps_k = np.zeros((n_steps, n_e, 2))
+        if n_e:
+            caps_k[:] = model.ess.p_max_w[None, :, None]
+    else:
+        caps_k = np.array(np.broadcast_to(caps, (n_steps, n_e, 2)), dtype=float, order="C")
+    iterations = np.zeros(n_steps, dtype=np.int64)
+    status = np.zeros(n_steps, dtype=np.int64)
+    losses = np.zeros(n_steps)
+    i_dev = np.empty((n_steps, n))
+    xb, order_b, rank0, n_s, n_e, *rest, consts = _kernel_model(model)
+    e_out = np.zeros(n_steps)
+    seq_k = np.zeros(9)
+    if seq is not None:
+        ess, (dt_s, e0) = model.ess, seq
+        seq_k[:] = (1.0, ess.p_max_w[0], ess.e_min_j[0], ess.e_max_j[0], ess.eta_c[0],
+                    ess.eta_d[0], dt_s, 1e-9 * ess.e_max_j[0], e0)
+        # every step cold, as the stacked solver's stacks: a start from the step before
+        # can land a step whose solution is not unique (a chopper at its limit) elsewhere
+        src = np.full((n_steps, 2), -1, dtype=np.int64)
+        warm = np.zeros(n_steps, dtype=bool)
+    cold = _start(model, 1, n)[0]
+    # writeable C arrays throughout: numba compiles a variant per layout and read-only flag
+    _netkernel.solve_steps(np.require(x, float, ["C", "W"]),
+                           np.require(track, np.int64, ["C", "W"]),
+                           np.require(p, float, ["C", "W"]), v, order, src, warm, lev,
+                           caps_k, bool(clip), cold, xb, order_b, rank0, n_s, n_e, *rest,
+                           consts, float(tol_v), int(max_iter), iterations, status, losses,
+                           i_dev, seq_k, e_out)
+    failed = np.flatnonzero(status != 0)
+    if len(failed):
+        rank = np.empty(n_steps, dtype=int)
+        rank[order] = np.arange(n_steps)
+        row = int(failed[np.argmin(rank[failed])])     # the first one solved
+        _not_converged(offset, row, t_s, max_iter)
+    res = _results(model, _KnownLosses(losses), v, p, iterations.astype(int), caps_k, i_dev)
+    if seq is not None:
+        res = _with_stored(res, e_out[:, None])
+    return res
+
+
+def _solve_storage_seq(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
+                       dt_s: float, tol_v: float, max_iter: int, t_s: np.ndarray | None,
+                       e0_j: np.ndarray | None) -> NetworkResult:
+    """A run with one ESS followed step by step in one compiled call: each step solved
+    once with the caps its stored energy gives (a side open while there is room), from a
+    cold start, and a step that would overfill (overdraw) solved again, from there, with
+    its powers cut to the room left: the rule of :func:`_solve_with_storage`, one step at
+    a time (a day-mode run, or a window solved once; a periodic window's cyclic start is
+    found by :func:`_solve_storage_one`, whose cache its passes share)."""
+    e0 = float(model.ess.e0_j[0] if e0_j is None
+               else np.asarray(e0_j, dtype=float).reshape(-1)[0])
+    caps = np.zeros((len(x), 1, 2))
+    on = track != IDLE_TRACK
+    res = _solve_chunk_compiled(model, x, track, p, tol_v, max_iter, 0, t_s, caps, None,
+                                False, seq=(float(dt_s), e0))
+    return _masked(res, on)
+
+
+def _warm_plan(n_steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """The order in which :func:`_two_pass` solves a stack's steps and the two steps
+    whose mean each starts from (-1, -1: cold), for the kernel to follow in one call."""
+    if n_steps < WARM_START_MIN_STEPS:
+        return np.arange(n_steps), np.full((n_steps, 2), -1, dtype=np.int64)
+    even = np.arange(0, n_steps, 2)
+    order_e, src_e = _warm_plan(len(even))
+    odd = np.arange(1, n_steps, 2)
+    nxt = np.minimum(np.arange(len(odd)) + 1, len(even) - 1)
+    src = np.full((n_steps, 2), -1, dtype=np.int64)
+    src[even] = np.where(src_e >= 0, even[np.maximum(src_e, 0)], -1)
+    src[odd, 0] = even[:len(odd)]
+    src[odd, 1] = even[nxt]
+    return np.concatenate([even[order_e], odd]), src
 
 
 def _floating(model: NetworkModel, p: np.ndarray, caps: np.ndarray | None
@@ -1091,10 +1396,14 @@ def _corner_fraction(v: np.ndarray, dv: np.ndarray, thresholds: np.ndarray,
     return np.clip(frac, 1e-3, 1.0)
 
 
-def _results(model: NetworkModel, ops: Chains | _DenseOps, v: np.ndarray, p: np.ndarray,
-             iterations: np.ndarray, caps: np.ndarray | None) -> NetworkResult:
+def _results(model: NetworkModel, ops: Chains | _DenseOps | _KnownLosses, v: np.ndarray,
+             p: np.ndarray, iterations: np.ndarray, caps: np.ndarray | None,
+             i_dev: np.ndarray | None = None) -> NetworkResult:
+    """Every quantity of the steps from their node voltages ``v`` [V] (``i_dev``: the
+    devices' currents there [A], if known already)."""
     n_s, n_e, n_bond = len(model.x_m), model.n_ess, model.n_bond
-    i_dev, _ = _device_currents(model, v, p, n_bond, None, caps)
+    if i_dev is None:
+        i_dev, _ = _device_currents(model, v, p, n_bond, None, caps)
     vs, vt = v[:, :n_s], v[:, n_bond:]
     ve, vb = v[:, n_s:n_s + n_e], v[:, n_s + n_e:n_bond]
     i_s, i_t = i_dev[:, :n_s], i_dev[:, n_bond:]
@@ -1183,8 +1492,10 @@ def simulate_fleet(model: NetworkModel, fleet) -> NetworkRun:
     # the window's steps by storage availability, shared by every pass below (and by the
     # window repeated, where no periodic state exists)
     cache = StepCache(len(fleet.t_s))
-    result = solve(model, fleet.km, track, p, dt_s=fleet.dt_s, t_s=fleet.t_s, cache=cache)
-    if fleet.periodic and model.ess is not None and model.ess.cyclic:
+    cyclic = fleet.periodic and model.ess is not None and model.ess.cyclic
+    result = solve(model, fleet.km, track, p, dt_s=fleet.dt_s, t_s=fleet.t_s, cache=cache,
+                   periodic=cyclic)
+    if cyclic:
         # a periodic window needs a periodic state of charge e0 = F(e0), F the energy the
         # window ends with; F rises with e0 (slope 1 while the storage never fills or
         # empties in the window, 0 once it does: from there on it forgets e0). So: where
