@@ -245,10 +245,12 @@ TIMETABLE_CACHE_SIZE = 8   # timetables kept per process (one per load scenario)
 
 def timetable_cached(study: Study) -> TimetableResult:
     """:func:`essize.timetable.timetable`, reused while everything but the supply (and the
-    names and the sizing) is the same: the trains' runs do not depend on the supply (the
-    network meets or curtails their demand), so the plans the sizing simulates reuse the
-    study's timetable."""
-    data = study.model_dump(mode="json", exclude={"name", "description", "sizing", "supply"})
+    names, the sizing and the scenarios block) is the same: the trains' runs do not depend
+    on the supply (the network meets or curtails their demand), so the plans the sizing
+    simulates reuse the study's timetable, and so does a scenario that changes only the
+    supply (an outage). A scenario's own changes are already in its study."""
+    data = study.model_dump(mode="json", exclude={"name", "description", "sizing", "supply",
+                                                  "scenarios"})
     key = hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
     if key in _TIMETABLES:
         _TIMETABLES.move_to_end(key)
