@@ -62,11 +62,12 @@ COMMAND_CAP_S = 30.0
 MAX_MUTATIONS = 3
 
 # study -> (the cheap command with its outputs, the files it may write, default examples);
-# the defaults keep this file at about 25 s on 2 busy cores
+# the defaults keep this file at about 20 s on 2 cores (the whole suite must stay under 10
+# minutes; ESSIZE_FUZZ_EXAMPLES runs more)
 CASES: dict[str, tuple[list[str], set[str], int]] = {
-    "paper-case": (["regen", STUDY_FILE, "--json", "--csv", "series.csv"], {"series.csv"}, 24),
-    "init-template": (["timetable", STUDY_FILE, "--json"], set(), 12),
-    "example-metro": (["timetable", STUDY_FILE, "--json"], set(), 5),
+    "paper-case": (["regen", STUDY_FILE, "--json", "--csv", "series.csv"], {"series.csv"}, 16),
+    "init-template": (["timetable", STUDY_FILE, "--json"], set(), 8),
+    "example-metro": (["timetable", STUDY_FILE, "--json"], set(), 4),
 }
 BLOCKS = ("name", "description", "train", "environment", "run", "line", "timetable",
           "supply", "scenarios", "sizing", "network", "report", "study")

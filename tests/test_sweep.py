@@ -17,6 +17,7 @@ import pytest
 import essize.sweep as sweep_module
 from essize.config import Study, validate_study
 from essize.errors import MISSING, ConfigError, Problem
+from essize.pipeline import key_results
 from essize.sweep import (
     evaluate_variant,
     run_sweep,
@@ -393,21 +394,19 @@ def test_progress_bar_on_stderr(base: Study, capsys: pytest.CaptureFixture[str])
 # Dask
 
 
-def test_two_worker_local_cluster_gives_the_same_frame(base: Study,
-                                                       in_process: pd.DataFrame) -> None:
-    on_dask = run_sweep(base, VARIANTS, workers=2)
-    pdt.assert_frame_equal(on_dask, in_process)
+def results_and_pid(study: Study) -> dict[str, Any]:
+    return {"pid": os.getpid(), **key_results(study, solver="CLARABEL", verify=False)}
 
 
-def worker_pid(study: Study) -> dict[str, Any]:
-    return {"pid": os.getpid(), **double_mass(study)}
-
-
-def test_local_cluster_runs_in_worker_processes(base: Study) -> None:
-    df = run_sweep(base, [LIGHT, HEAVY], workers=2, evaluate=worker_pid)
-    assert list(df["status"]) == ["ok", "ok"], list(df["error"])
-    assert os.getpid() not in set(df["pid"])
-    assert list(df["double_mass_t"]) == [400.0, 520.0]
+def test_two_worker_local_cluster_gives_the_same_frame_from_worker_processes(
+        base: Study, in_process: pd.DataFrame) -> None:
+    # one cluster for both properties (each start costs seconds): the rows are computed
+    # in the workers, not here, and equal the in-process sweep's
+    on_dask = run_sweep(base, VARIANTS, workers=2, evaluate=results_and_pid)
+    pids = on_dask.loc[on_dask["status"] == "ok", "pid"]
+    assert len(pids) == 2                      # LIGHT and HEAVY; IMPOSSIBLE is an error row
+    assert os.getpid() not in set(pids)
+    pdt.assert_frame_equal(on_dask.drop(columns="pid"), in_process)
 
 
 def test_existing_cluster_by_scheduler_address(base: Study, in_process: pd.DataFrame,
