@@ -533,23 +533,36 @@ def _duties(study: Study, trips: dict) -> list[list[tuple[float, str, str]]]:
     return duties
 
 
+def _spells(duty: list[tuple[float, str, str]], trips: dict, stable_after: float
+            ) -> list[list[tuple[float, str, str]]]:
+    """A vehicle's departures split into spells of service: a wait at a terminal longer
+    than ``stable_after`` [s] after an arrival stables the vehicle and starts a new one."""
+    spells: list[list[tuple[float, str, str]]] = []
+    arrived = None
+    for t, direction, period in duty:
+        if arrived is None or t - arrived > stable_after:
+            spells.append([])
+        spells[-1].append((t, direction, period))
+        arrived = t + trips[(period, direction)].duration_s
+    return spells
+
+
+def _stable_after(tt: Timetable) -> float:
+    """Terminal wait beyond which a train is stabled [s]: turnaround + 2 x the longest
+    headway (a study assumption, C)."""
+    return tt.turnaround_s + 2 * max(p.headway_s for p in tt.periods)
+
+
 def _day_shape(study: Study, trips: dict, duties: list[list[tuple[float, str, str]]]
                ) -> tuple[int, int]:
     """(time steps, columns) of the day's fleet: the grid from the first period's start to
-    the last arrival, and one column per spell of service (a vehicle stabled in between
-    starts a new one, as :func:`_day_fleet` builds them)."""
+    the last arrival, and one column per spell of service (:func:`_spells`, as
+    :func:`_day_fleet` builds them)."""
     tt = study.timetable
-    stable_after = tt.turnaround_s + 2 * max(p.headway_s for p in tt.periods)
     start = min(p.start_s for p in tt.periods)
-    end, columns = start, 0
-    for duty in duties:
-        arrived = None
-        for t, d, period in duty:
-            if arrived is None or t - arrived > stable_after:
-                columns += 1
-            arrived = t + trips[(period, d)].duration_s
-            end = max(end, arrived)
-    return max(1, math.ceil((end - start) / tt.time_step_s)), columns
+    end = max(t + trips[(period, d)].duration_s for duty in duties for t, d, period in duty)
+    columns = sum(len(_spells(duty, trips, _stable_after(tt))) for duty in duties)
+    return max(1, math.ceil((max(end, start) - start) / tt.time_step_s)), columns
 
 
 def _day_fleet(study: Study, trips: dict, duties: list[list[tuple[float, str, str]]]
@@ -564,21 +577,17 @@ def _day_fleet(study: Study, trips: dict, duties: list[list[tuple[float, str, st
     off (a study assumption, C). ``duties``: from :func:`_duties`.
     """
     tt, aux = study.timetable, study.train.auxiliary_power_w
-    stable_after = tt.turnaround_s + 2 * max(p.headway_s for p in tt.periods)
     trajs = []
     for v, duty in enumerate(duties):
-        blocks: list[list[Trajectory]] = [[]]
-        for t, direction, period in duty:
-            parts = blocks[-1]
-            if parts and t - float(parts[-1].t_s[-1]) > stable_after:
-                blocks.append([])          # stabled in between: a new spell of service
-                parts = blocks[-1]
-            elif parts:
-                parts.append(parts[-1].standing(t, aux))
-            e = parts[-1].end_energy() if parts else (0.0, 0.0, 0.0)
-            parts.append(trips[(period, direction)].shifted(t, e))
-        for b, parts in enumerate(blocks):
-            suffix = "" if len(blocks) == 1 else f"/{b + 1}"
+        spells = _spells(duty, trips, _stable_after(tt))
+        for b, spell in enumerate(spells):
+            parts: list[Trajectory] = []
+            for t, direction, period in spell:
+                if parts:
+                    parts.append(parts[-1].standing(t, aux))
+                e = parts[-1].end_energy() if parts else (0.0, 0.0, 0.0)
+                parts.append(trips[(period, direction)].shifted(t, e))
+            suffix = "" if len(spells) == 1 else f"/{b + 1}"
             trajs.append((f"train-{v + 1}{suffix}", concat(parts), None))
     start = min(p.start_s for p in tt.periods)
     end = max(float(tr.t_s[-1]) for _, tr, _ in trajs)
