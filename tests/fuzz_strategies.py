@@ -7,8 +7,9 @@ of a study (a ``dict`` read from YAML); hypothesis draws them one after another 
 so a failing example prints as a short list a person can replay by hand.
 
 :func:`run_capped` runs one CLI invocation in a forked child (typer's ``CliRunner``,
-in-process, no fresh interpreter) under an address-space cap (``RLIMIT_AS``) and a
-wall-clock cap (the parent kills the child); the result comes back through a pipe.
+in-process, no fresh interpreter) under an address-space cap (``RLIMIT_AS``,
+``MEMORY_CAP_BYTES`` beyond what it inherits) and a wall-clock cap (the parent kills the
+child); the result comes back through a pipe.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ import yaml
 from hypothesis import strategies as st
 
 ROOT = Path(__file__).resolve().parent.parent
-MEMORY_CAP_BYTES = 2 * 1024 ** 3          # RLIMIT_AS of the child
+MEMORY_CAP_BYTES = 2 * 1024 ** 3          # what the child may map beyond what it inherits
 Path_ = tuple[Any, ...]                   # a path in the tree: dict keys and list indices
 
 
@@ -340,6 +341,18 @@ class Outcome:
         return f"exit {self.exit_code}: {text[:300]}"
 
 
+def _inherited_bytes() -> int:
+    """The address space this process has mapped already [B] (``/proc/self/statm``'s
+    first field, in pages; 0 where there is no /proc). A forked child inherits its
+    parent's: a pytest worker that has loaded numba's LLVM maps more than 2 GiB before the
+    command allocates anything, so the cap is counted from there."""
+    try:
+        pages = int(Path("/proc/self/statm").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return 0
+    return pages * os.sysconf("SC_PAGE_SIZE")
+
+
 def _child(args: list[str], cwd: Path, write_fd: int) -> None:
     """In the forked child: cap, run, send the Outcome, exit without pytest's cleanup."""
     code = 0
@@ -347,7 +360,8 @@ def _child(args: list[str], cwd: Path, write_fd: int) -> None:
         os.setpgid(0, 0)              # its own group: the parent kills it and any children
         os.environ["ESSIZE_WORKERS"] = "1"   # no worker pool (see essize.workers)
         os.chdir(cwd)
-        resource.setrlimit(resource.RLIMIT_AS, (MEMORY_CAP_BYTES, MEMORY_CAP_BYTES))
+        cap = _inherited_bytes() + MEMORY_CAP_BYTES
+        resource.setrlimit(resource.RLIMIT_AS, (cap, cap))
         from typer.testing import CliRunner
 
         from essize.cli import app
