@@ -470,21 +470,70 @@ def _drew(v, p, n_b, u_max, chop_s):
     return False
 
 
+@_inline
+def _step_results(t, vt, it, pt, cols, w, n_s, n_e, n_b, u0, r_s, r_loss, inv_eta, kink,
+                  mask, trk, out_tr, out_s, out_e, out_b):
+    """Every quantity of step t from its node voltages ``vt`` [V] and the devices' currents
+    there ``it`` [A], written to the trains' own columns (``cols``): network._results,
+    formula by formula (trains' power -I V drawn > 0; resistor p_train - p where braking;
+    curtailed p - p_train where drawing; ESS -I V charging > 0; AC side of a substation
+    V I_rect + I_rect^2 R_loss + eta_inv V I_inv, with I_rect = relu(U_0 - V) / R)."""
+    for q in range(out_tr.shape[2]):
+        out_tr[0, t, q] = np.nan
+        out_tr[1, t, q] = 0.0
+        out_tr[2, t, q] = 0.0
+        out_tr[3, t, q] = 0.0
+    for q in range(w):
+        j = cols[q]
+        k = n_b + q
+        v = vt[k]
+        pj = pt[q]
+        p_train = -it[k] * v
+        if not mask or trk[q] == 0 or trk[q] == 1:
+            out_tr[0, t, j] = v
+        out_tr[1, t, j] = p_train
+        out_tr[2, t, j] = max(p_train - pj if pj < 0 else 0.0, 0.0)
+        out_tr[3, t, j] = max(pj - p_train if pj > 0 else 0.0, 0.0)
+    for s in range(n_s):
+        vs = vt[s]
+        i_s = it[s]
+        i_rect = _soft_relu(u0[s] - vs, kink)[0] / r_s[s]
+        i_inv = i_s - i_rect
+        out_s[0, t, s] = vs
+        out_s[1, t, s] = i_s
+        out_s[2, t, s] = vs * i_s
+        out_s[3, t, s] = vs * i_rect + i_rect**2 * r_loss[s] + inv_eta[s] * vs * i_inv
+    for e in range(n_e):
+        out_e[0, t, e] = vt[n_s + e]
+        out_e[1, t, e] = -it[n_s + e] * vt[n_s + e]
+    for b in range(n_b - n_s - n_e):
+        out_b[t, b] = vt[n_s + n_e + b]
+
+
 @_jit
-def solve_steps(x, track, p, v, order, src, warm, level, caps, clip, cold, xb, order_b, rank0,
-                n_s, n_e, u0, r_s, inv_on, inv_max, inv_droop, e_ch, e_dis, e_droop, r_track,
-                u_max, u_full, u_zero, c, tol_v, max_iter, iterations, status, losses,
-                i_final, seq, e_out):
-    """Every step of a stack (rows of x, track, p (T, n_tr) [m, -, W]; v (T, n) [V] the
-    start, overwritten by the solution; level (T,) the floating level where the step
-    floats, else NaN; caps (T, n_e, 2) [W]) as network._solve_chunk does it: the Newton
-    iteration from ``v`` (where ``warm``) or cold, a warm start that fails again cold,
-    then, unless ``clip``, the steps whose chopper burnt energy from the line again from
-    there with the limit. Steps are taken in the order ``order``; a step with sources
-    ``src`` (two earlier steps, else -1) starts from their mean (network._two_pass).
-    Fills ``iterations``, ``status`` (OK or FAILED), ``losses`` [W] and ``i_final``
-    (T, n), the currents at the solution with the chopper's limit [A]. ``level`` (T, 4):
-    by caps pattern, 2 (charging open) + (discharging open).
+def solve_steps(x, track, p, width, v, order, src, warm, level, caps, clip, cold, xb,
+                order_b, rank0, n_s, n_e, u0, r_s, inv_on, inv_max, inv_droop, e_ch, e_dis,
+                e_droop, r_track, u_max, u_full, u_zero, c, tol_v, max_iter, iterations,
+                status, losses, seq, e_out, r_loss, inv_eta, mask, out_tr, out_s, out_e,
+                out_b):
+    """Every step of a stack (rows of x, track, p (T, n_trains) [m, -, W]; level (T, 4)
+    the floating level where the step floats, else NaN; caps (T, n_e, 2) [W]) as
+    network._solve_chunk does it: the Newton iteration from ``v`` (where ``warm``) or
+    cold (``cold``), a warm start that fails again cold, then, unless ``clip``, the steps
+    whose chopper burnt energy from the line again from there with the limit. Steps are
+    taken in the order ``order``; a step with sources ``src`` (two earlier steps, else
+    -1) starts from their mean (network._two_pass). ``level`` (T, 4): by caps pattern,
+    2 (charging open) + (discharging open).
+
+    A step with ``width[t]`` below the number of trains is solved with only that many
+    train nodes (network._solve_compact): its trains in service first, then those out of
+    service, each in column order; ``v`` (T, n_bond + max width) [V] holds each step's
+    node voltages in that order (the start where ``warm``, overwritten by the solution).
+    Fills ``iterations``, ``status`` (OK or FAILED), ``losses`` [W] and every result of
+    network._results (:func:`_step_results`) in the trains' own columns: ``out_tr``
+    (4, T, n_trains) train voltage (NaN out of service where ``mask``), power drawn,
+    resistor, curtailed [V, W]; ``out_s`` (4, T, n_s) substation voltage, current, DC
+    and AC power; ``out_e`` (2, T, n_e) ESS voltage and power; ``out_b`` cross bonds' V.
 
     ``seq[0]`` = 1: one ESS followed through the steps in order (network._solve_storage_seq):
     each step's caps from the energy at its start (``seq``: 1, P_max [W], E_min, E_max [J],
@@ -492,16 +541,18 @@ def solve_steps(x, track, p, v, order, src, warm, level, caps, clip, cold, xb, o
     slack), written to ``caps``; a step that would overfill (overdraw) is solved again,
     from its solution, with both powers cut to the room left and the energy clipped to the
     bound (network._solve_with_storage); ``e_out`` the energy at each step's start [J]."""
-    n_tr = x.shape[1]
+    n_full = x.shape[1]
+    n_tr = v.shape[1] - len(xb)
     n_b = len(xb)
-    n = n_b + n_tr
     g_stub = c[G_STUB]
-    i_dev = np.empty(n)
-    di = np.empty(n)
-    f = np.empty(n)
-    dv = np.empty(n)
-    prev = np.empty(n)
-    dneg = np.empty(n)
+    nmax = n_b + n_tr
+    i_dev = np.empty(nmax)
+    di = np.empty(nmax)
+    f = np.empty(nmax)
+    dv = np.empty(nmax)
+    prev = np.empty(nmax)
+    dneg = np.empty(nmax)
+    i_fin = np.empty(nmax)
     st = np.zeros((2, max(n_tr, 1)), dtype=np.int64)
     sg = np.zeros((2, max(n_tr, 1)), dtype=np.int64)
     cnt = np.zeros(2, dtype=np.int64)
@@ -522,43 +573,75 @@ def solve_steps(x, track, p, v, order, src, warm, level, caps, clip, cold, xb, o
     geo = np.zeros(3, dtype=np.int64)
     g_diag = np.zeros(max(n_tr, 1))
     v_star = np.zeros(max(n_tr, 1))
+    cols = np.zeros(max(n_full, 1), dtype=np.int64)
+    xc = np.zeros(max(n_tr, 1))
+    tc = np.zeros(max(n_tr, 1), dtype=np.int64)
+    pc = np.zeros(max(n_tr, 1))
     e = seq[8]
     for t in order:
+        w = width[t]
+        n = n_b + w
+        # the step's train columns: all in order, or (fewer) those in service first
+        if w < n_full:
+            m = 0
+            for j in range(n_full):
+                if track[t, j] == 0 or track[t, j] == 1:
+                    cols[m] = j
+                    m += 1
+            for j in range(n_full):
+                if m >= w:
+                    break
+                if not (track[t, j] == 0 or track[t, j] == 1):
+                    cols[m] = j
+                    m += 1
+        else:
+            for j in range(w):
+                cols[j] = j
+        for q in range(w):
+            xc[q] = x[t, cols[q]]
+            tc[q] = track[t, cols[q]]
+            pc[q] = p[t, cols[q]]
+        xt = xc[:w]
+        trt = tc[:w]
+        pt = pc[:w]
+        vt = v[t, :n]
         if src[t, 0] >= 0:
-            v[t] = 0.5 * (v[src[t, 0]] + v[src[t, 1]])
+            for k in range(n):
+                vt[k] = 0.5 * (v[src[t, 0], k] + v[src[t, 1], k])
+        elif not warm[t]:
+            vt[:] = cold[:n]
         if seq[0] > 0:
             e_out[t] = e
             caps[t, 0, 0] = seq[1] if e < seq[3] - seq[7] else 0.0
             caps[t, 0, 1] = seq[1] if e > seq[2] + seq[7] else 0.0
-        n_sec, n_idle = _setup(x[t], track[t], xb, order_b, n_b, r_track, c, st, sg, cnt,
+        n_sec, n_idle = _setup(xt, trt, xb, order_b, n_b, r_track, c, st, sg, cnt,
                                g_l, g_r, g_dir, sec_a, sec_b, sec_g, idle)
         geo[0], geo[1], geo[2] = n_sec, n_idle, rank0
-        for j in range(n_tr):
-            tj = track[t, j]
+        for j in range(w):
+            tj = trt[j]
             g_diag[j] = g_l[j] + g_r[j] if (tj == 0 or tj == 1) else g_stub
-            pj = p[t, j]
+            pj = pt[j]
             v_star[j] = (0.5 * (u_max + math.sqrt(u_max**2 + 4.0 * max(-pj, 0.0) / c[CHOP]))
                          if pj < 0 else np.inf)
-        wk = (i_dev, di, f, dv, prev, dneg, st, sg, cnt, g_l, g_r, g_dir, sec_a, sec_b,
-              sec_g, idle, y, cp, rd, ru, rl, rr, order_b, geo)
-        vt = v[t]
-        pt = p[t]
+        wk = (i_dev[:n], di[:n], f[:n], dv[:n], prev[:n], dneg[:n], st, sg, cnt, g_l, g_r,
+              g_dir, sec_a, sec_b, sec_g, idle, y, cp, rd, ru, rl, rr, order_b, geo)
         ct = caps[t]
+        it = i_fin[:n]
         args = (pt, ct, tol_v, max_iter, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop,
                 e_ch, e_dis, e_droop, u_max, u_full, u_zero, c, g_diag, v_star, wk)
         for attempt in range(2):
-            its, ok_t = _one_step(vt, warm[t] or attempt > 0, clip, level[t], ct, pt, cold, n_b,
-                                  u_max, c, args)
+            its, ok_t = _one_step(vt, warm[t] or attempt > 0, clip, level[t], ct, pt,
+                                  cold[:n], n_b, u_max, c, args)
             status[t] = OK if ok_t else FAILED
             iterations[t] = its
             losses[t] = _losses(vt, n_sec, sec_a, sec_b, sec_g, order_b, idle, n_idle, n_b,
                                 g_stub)
             _currents(vt, pt, ct, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop, e_ch,
                       e_dis, e_droop, u_max, u_full, u_zero, g_diag, False, False, True, c,
-                      i_final[t], di)
+                      it, di)
             if seq[0] == 0 or not ok_t:
                 break
-            pe = -i_final[t, n_s] * vt[n_s]
+            pe = -it[n_s] * vt[n_s]
             after = e + (seq[4] * pe if pe > 0 else pe / seq[5]) * seq[6]
             if attempt == 0 and (after > seq[3] + seq[7] or after < seq[2] - seq[7]):
                 # overfilling (overdrawing): the step again, its powers cut to the room
@@ -567,6 +650,8 @@ def solve_steps(x, track, p, v, order, src, warm, level, caps, clip, cold, xb, o
                 continue
             e = min(max(after, seq[2]), seq[3]) if attempt > 0 else after
             break
+        _step_results(t, vt, it, pt, cols, w, n_s, n_e, n_b, u0, r_s, r_loss, inv_eta,
+                      c[KINK], mask, trt, out_tr, out_s, out_e, out_b)
 
 
 @_jit

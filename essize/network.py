@@ -49,6 +49,7 @@ from __future__ import annotations
 import math
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 
 import numpy as np
 
@@ -549,6 +550,9 @@ def solve(model: NetworkModel, km: np.ndarray, track: np.ndarray, p_demand_w: np
     on = np.isfinite(km)
     track = np.where(on, np.asarray(track, dtype=int) * np.ones_like(km, dtype=int),
                      IDLE_TRACK)
+    if model.ess is None and _use_kernel():
+        return _expand(_solve_plain_compiled(model, x, track, p, on, tol_v, max_iter, t_s),
+                       full, keep)
     if model.ess is None:
         parts = [_solve_compact(model, x[s:s + CHUNK_STEPS], track[s:s + CHUNK_STEPS],
                                 p[s:s + CHUNK_STEPS], on[s:s + CHUNK_STEPS], tol_v, max_iter,
@@ -597,6 +601,17 @@ def _solve_compact(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.
     starts of :func:`_two_pass`; with storage (``caps``), cold or from ``v0``."""
     n_steps, n_tr = x.shape
     width = int(on.sum(axis=1).max()) if n_tr else 0
+    if _use_kernel() and (v0 is None or width == n_tr):
+        # the kernel takes each step's trains in service itself (``width``)
+        steps = np.asarray(offset) if np.ndim(offset) else offset + np.arange(n_steps)
+        stacked = None if caps is None else np.broadcast_to(caps, (n_steps, *caps.shape))
+        warm_plan = (caps is None and v0 is None) or (plan and v0 is None)
+        return _solve_chunk_compiled(
+            model, x, track, p, tol_v, max_iter, steps, t_s, stacked,
+            None if v0 is None else np.where(np.isfinite(v0), v0,
+                                             0.98 * float(np.min(model.u0_v))),
+            False, plan=_warm_plan(n_steps) if warm_plan else None,
+            width=np.full(n_steps, width, dtype=np.int64))
 
     def run(x: np.ndarray, track: np.ndarray, p: np.ndarray,
             start: np.ndarray | None) -> NetworkResult:
@@ -629,6 +644,29 @@ def _solve_compact(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.
         fields[f] = full
     fields["v_train_v"] = np.where(on, fields["v_train_v"], np.nan)
     return NetworkResult(**fields)
+
+
+def _solve_plain_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
+                          p: np.ndarray, on: np.ndarray, tol_v: float, max_iter: int,
+                          t_s: np.ndarray | None) -> NetworkResult:
+    """Every step of a run without storage in one call of the kernel: the chunks of
+    ``CHUNK_STEPS`` of :func:`solve`, each with its own number of train nodes (the most
+    trains in service at once in it, :func:`_solve_compact`) and the warm starts of
+    :func:`_two_pass` within it (:func:`_warm_plan`), the same iteration step by step."""
+    n_steps, n_tr = x.shape
+    counts = on.sum(axis=1)
+    width = np.zeros(n_steps, dtype=np.int64)
+    orders, srcs = [], []
+    for s in range(0, n_steps, CHUNK_STEPS):
+        e = min(s + CHUNK_STEPS, n_steps)
+        width[s:e] = counts[s:e].max() if n_tr else 0
+        order, src = _warm_plan(e - s)
+        orders.append(order + s)
+        srcs.append(np.where(src >= 0, src + s, -1))
+    plan = ((np.concatenate(orders), np.concatenate(srcs)) if orders
+            else (np.zeros(0, dtype=np.int64), np.zeros((0, 2), dtype=np.int64)))
+    return _solve_chunk_compiled(model, x, track, p, tol_v, max_iter, 0, t_s, None, None,
+                                 False, plan=plan, width=width)
 
 
 def _two_pass(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
@@ -1121,7 +1159,11 @@ class _KnownLosses:
 
 
 def _kernel_model(model: NetworkModel) -> tuple:
-    """The model's arrays and constants as the kernel takes them (essize._netkernel)."""
+    """The model's arrays and constants as the kernel takes them (essize._netkernel),
+    computed once per model (kept on it: a frozen model's arrays are not changed)."""
+    known = model.__dict__.get("_kernel_args")
+    if known is not None:
+        return known
     bond_x = model.bond_x_m
     order_b = np.argsort(bond_x, kind="stable")
     ess = model.ess
@@ -1132,15 +1174,18 @@ def _kernel_model(model: NetworkModel) -> tuple:
     consts = np.array([KINK_V, REGULARISE_S, LOCAL_V, TOL_A, CHOPPER_S, MAX_STEP_V,
                        MIN_SPACING_M, 1.0 / (model.r_track_ohm_per_m * MIN_SPACING_M)])
     def f(a: np.ndarray, dtype: type = float) -> np.ndarray:
-        return np.require(a, dtype, ["C", "W"])
+        return np.require(np.array(a, dtype=dtype), dtype, ["C", "W"])
 
-    return (f(bond_x[order_b], dtype=float), f(order_b, dtype=np.int64),
+    args = (f(bond_x[order_b], dtype=float), f(order_b, dtype=np.int64),
             int(np.flatnonzero(order_b == 0)[0]), len(model.x_m), model.n_ess,
             f(model.u0_v, dtype=float), f(model.r_ohm, dtype=float),
             f(model.inv_on_v, dtype=float), f(model.inv_max_w, dtype=float),
             f(model.inv_droop_ohm, dtype=float), f(e_ch), f(e_dis), f(e_droop),
             float(model.r_track_ohm_per_m), float(model.u_regen_max_v),
-            float(model.u_full_v), float(model.u_zero_v), consts)
+            float(model.u_full_v), float(model.u_zero_v), consts,
+            f(model.r_loss_ohm, dtype=float), f(model.inv_eta, dtype=float))
+    object.__setattr__(model, "_kernel_args", args)
+    return args
 
 
 def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
@@ -1148,35 +1193,46 @@ def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
                           t_s: np.ndarray | None, caps: np.ndarray | None,
                           v0: np.ndarray | None, clip: bool,
                           plan: tuple[np.ndarray, np.ndarray] | None = None,
-                          seq: tuple | None = None) -> NetworkResult:
+                          seq: tuple | None = None, width: np.ndarray | None = None,
+                          lev: np.ndarray | None = None) -> NetworkResult:
     """:func:`_solve_chunk` by the compiled per-step kernel (:mod:`essize._netkernel`):
     the same iteration step by step, the same results to rounding. ``plan``: the order
     of the steps and each one's two source steps whose mean it starts from (-1: cold),
     the warm starts of :func:`_two_pass` in one call (``v0`` then unused). ``seq``: one
-    ESS followed step by step (:func:`_solve_storage_seq`), as (dt_s, e0_j)."""
+    ESS followed step by step (:func:`_solve_storage_seq`), as (dt_s, e0_j). ``width``:
+    each step's number of train nodes, its trains in service first (:func:`_solve_compact`;
+    the results in the trains' own columns, NaN voltage out of service; ``v0`` then in
+    that order); default every train, in column order. ``lev``: the floating levels of
+    the steps (T, 4) [V] if known (:func:`_floating`)."""
     n_steps, n_tr = x.shape
-    n = model.n_bond + n_tr
-    lev = np.full((n_steps, 4), np.nan)      # by caps pattern (the kernel's solve_steps)
-    if seq is None:
-        floats, level = _floating(model, p, caps)
-        lev[floats] = level[:, None]
-    else:
-        p_max = model.ess.p_max_w
-        for k, pattern in enumerate(((0.0, 0.0), (0.0, 1.0), (1.0, 0.0), (1.0, 1.0))):
-            c_k = np.broadcast_to(np.stack([p_max * pattern[0], p_max * pattern[1]], axis=-1),
-                                  (n_steps, model.n_ess, 2))
-            floats, level = _floating(model, p, c_k)
-            lev[floats, k] = level
+    n_b = model.n_bond
+    n_e = model.n_ess
+    xb, order_b, rank0, n_s, n_e, *rest, consts, r_loss, inv_eta = _kernel_model(model)
+    if lev is None:
+        lev = np.full((n_steps, 4), np.nan)      # by caps pattern (the kernel's solve_steps)
+        if seq is None:
+            floats, level = _floating(model, p, caps)
+            lev[floats] = level[:, None]
+        else:
+            p_max = model.ess.p_max_w
+            for k, pattern in enumerate(((0.0, 0.0), (0.0, 1.0), (1.0, 0.0), (1.0, 1.0))):
+                c_k = np.broadcast_to(np.stack([p_max * pattern[0], p_max * pattern[1]],
+                                               axis=-1), (n_steps, model.n_ess, 2))
+                floats, level = _floating(model, p, c_k)
+                lev[floats, k] = level
+    mask = width is not None
+    if width is None:
+        width = np.full(n_steps, n_tr, dtype=np.int64)
+    n = n_b + (int(width.max()) if n_steps else 0)
     if plan is not None:
         order, src = plan
-        v = _start(model, n_steps, n)
+        v = np.empty((n_steps, n))
         warm = src[:, 0] >= 0
     else:
         order, src = np.arange(n_steps), np.full((n_steps, 2), -1, dtype=np.int64)
-        v = (_start(model, n_steps, n) if v0 is None
+        v = (np.empty((n_steps, n)) if v0 is None
              else np.array(v0, dtype=float, order="C", copy=True))
         warm = np.full(n_steps, v0 is not None)
-    n_e = model.n_ess
     if caps is None:
         caps_k = np.zeros((n_steps, n_e, 2))
         if n_e:
@@ -1185,9 +1241,7 @@ def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
         caps_k = np.array(np.broadcast_to(caps, (n_steps, n_e, 2)), dtype=float, order="C")
     iterations = np.zeros(n_steps, dtype=np.int64)
     status = np.zeros(n_steps, dtype=np.int64)
-    losses = np.zeros(n_steps)
-    i_dev = np.empty((n_steps, n))
-    xb, order_b, rank0, n_s, n_e, *rest, consts = _kernel_model(model)
+    losses = np.empty(n_steps)
     e_out = np.zeros(n_steps)
     seq_k = np.zeros(9)
     if seq is not None:
@@ -1199,23 +1253,31 @@ def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
         src = np.full((n_steps, 2), -1, dtype=np.int64)
         warm = np.zeros(n_steps, dtype=bool)
     cold = _start(model, 1, n)[0]
+    out_tr = np.empty((4, n_steps, n_tr))
+    out_s = np.empty((4, n_steps, n_s))
+    out_e = np.empty((2, n_steps, n_e))
+    out_b = np.empty((n_steps, n_b - n_s - n_e))
     # writeable C arrays throughout: numba compiles a variant per layout and read-only flag
+    p = np.require(p, float, ["C", "W"])
     _netkernel.solve_steps(np.require(x, float, ["C", "W"]),
-                           np.require(track, np.int64, ["C", "W"]),
-                           np.require(p, float, ["C", "W"]), v, order, src, warm, lev,
-                           caps_k, bool(clip), cold, xb, order_b, rank0, n_s, n_e, *rest,
-                           consts, float(tol_v), int(max_iter), iterations, status, losses,
-                           i_dev, seq_k, e_out)
+                           np.require(track, np.int64, ["C", "W"]), p,
+                           np.require(width, np.int64, ["C", "W"]), v,
+                           np.require(order, np.int64, ["C", "W"]),
+                           np.require(src, np.int64, ["C", "W"]),
+                           np.require(warm, np.bool_, ["C", "W"]), lev, caps_k, bool(clip),
+                           cold, xb, order_b, rank0, n_s, n_e, *rest, consts, float(tol_v),
+                           int(max_iter), iterations, status, losses, seq_k, e_out, r_loss,
+                           inv_eta, mask, out_tr, out_s, out_e, out_b)
     failed = np.flatnonzero(status != 0)
     if len(failed):
         rank = np.empty(n_steps, dtype=int)
         rank[order] = np.arange(n_steps)
         row = int(failed[np.argmin(rank[failed])])     # the first one solved
         _not_converged(offset, row, t_s, max_iter)
-    res = _results(model, _KnownLosses(losses), v, p, iterations.astype(int), caps_k, i_dev)
-    if seq is not None:
-        res = _with_stored(res, e_out[:, None])
-    return res
+    e_ess = e_out[:, None] if seq is not None else np.zeros((n_steps, n_e))
+    return NetworkResult(out_tr[0], out_s[0], out_s[1], out_s[2], p, out_tr[1], out_tr[2],
+                         out_tr[3], losses, iterations, out_e[0], out_e[1], e_ess, out_b,
+                         out_s[3])
 
 
 def _solve_storage_seq(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
@@ -1236,11 +1298,15 @@ def _solve_storage_seq(model: NetworkModel, x: np.ndarray, track: np.ndarray, p:
     return _masked(res, on)
 
 
+@lru_cache(maxsize=16)
 def _warm_plan(n_steps: int) -> tuple[np.ndarray, np.ndarray]:
     """The order in which :func:`_two_pass` solves a stack's steps and the two steps
-    whose mean each starts from (-1, -1: cold), for the kernel to follow in one call."""
+    whose mean each starts from (-1, -1: cold), for the kernel to follow in one call
+    (kept per length, read-only)."""
     if n_steps < WARM_START_MIN_STEPS:
-        return np.arange(n_steps), np.full((n_steps, 2), -1, dtype=np.int64)
+        order, src = np.arange(n_steps), np.full((n_steps, 2), -1, dtype=np.int64)
+        order.flags.writeable = src.flags.writeable = False
+        return order, src
     even = np.arange(0, n_steps, 2)
     order_e, src_e = _warm_plan(len(even))
     odd = np.arange(1, n_steps, 2)
@@ -1249,7 +1315,9 @@ def _warm_plan(n_steps: int) -> tuple[np.ndarray, np.ndarray]:
     src[even] = np.where(src_e >= 0, even[np.maximum(src_e, 0)], -1)
     src[odd, 0] = even[:len(odd)]
     src[odd, 1] = even[nxt]
-    return np.concatenate([even[order_e], odd]), src
+    order = np.concatenate([even[order_e], odd])
+    order.flags.writeable = src.flags.writeable = False
+    return order, src
 
 
 def _floating(model: NetworkModel, p: np.ndarray, caps: np.ndarray | None
