@@ -694,79 +694,105 @@ def _one_step(vt, warm, clip, levels, ct, pt, cold, n_b, u_max, c, args):
     return its, ok_t
 
 
-@_jit
-def soc_walk(e0, de_free, uses_c, uses_d, known, known_de, known_caps, p_max, e_min, e_max,
-             eta_c, eta_d, dt, slack, caps_out, kind_out, e_out, need_out):
-    """The state of charge of one ESS through a window from ``e0`` [J], as
-    network._solve_with_storage keeps it, from the steps' solutions with both sides open
-    (``de_free`` [J] the energy each stores, ``uses_c``, ``uses_d`` whether its charging
-    or discharging side passes current there) and the steps solved already with other
-    caps (``known``, their energy ``known_de`` [J] and caps ``known_caps`` [W]).
+@_inline
+def _ess_current(v, cc, cd, v_ch, v_dis, droop, kink):
+    """The ESS's current at voltage ``v`` [V] with charge and discharge caps cc, cd [W]
+    (network._device_currents: its two converters, :func:`_threshold`) [A]."""
+    return (_threshold(v, v_ch, droop, cc, -1.0, kink)[0]
+            + _threshold(v, v_dis, droop, cd, 1.0, kink)[0])
 
-    Each step's caps follow from the energy at its start: a side is open while there is
-    room (energy) beyond ``slack``; a step whose open solution uses a closed side needs a
-    solution with that side closed (kind 1), a step that would overfill or overdraw the
-    storage is solved again with both powers cut to the room left (kind 2: the energy
-    then lands on the bound, E = clip(E + dE)); the rest take the open solution (kind 0).
-    A step needing a solution not known (``need_out``) counts as storing nothing when
-    closed and as filling (emptying) to its bound when cut, which is what its solution
-    gives (a closed side passes no current; a capped converter passes its cap). Returns
-    the energy at the window's end [J]; fills the caps, kinds and energies at the start
-    of each step."""
-    n = len(de_free)
+
+@_jit
+def soc_walk(e0, known, known_de, known_ve, cut_caps, p_max, e_min, e_max, eta_c, eta_d,
+             dt, slack, v_ch, v_dis, droop, kink, tol_a, caps_out, kind_out, src_out, e_out,
+             need_out):
+    """The state of charge of one ESS through a window from ``e0`` [J], as
+    network._solve_with_storage keeps it, from the solutions of its steps known so far.
+
+    Each step's caps follow from the energy at its start: a side open (at ``p_max`` [W])
+    while there is room (energy) beyond ``slack`` [J]: pattern 2 (charging open) +
+    (discharging open). A step that would overfill or overdraw the storage is solved with
+    both powers cut to the room left (kind 4, caps ``cut_caps``; the energy then lands on
+    the bound, E = clip(E + dE)). ``known`` (T, 5): the solutions known by pattern (0-3)
+    and cut (4), each with the energy it stores ``known_de`` [J] and the ESS voltage
+    ``known_ve`` [V]. A pattern's solution is taken from another pattern's where the
+    ESS's current there is the same under both caps (within ``tol_a``, the solver's own
+    balance: that solution then solves this pattern's equations too; the open one
+    first). A step needing a solution not known (``need_out``) counts, when not cut, as
+    storing what a known solution of the step stores, limited to the sides open (nothing
+    when closed), and as filling (emptying) to its bound when cut, which is what its
+    solution gives (a capped converter passes its cap). Returns the energy at the
+    window's end [J]; fills the caps [W], kinds (pattern 0-3 or 4), the solution taken
+    (``src_out``: 0-4, -1 where needed) and the energies at the start of each step [J]."""
+    n = len(known)
     e = e0
     tol = 1e-9 * p_max
     for t in range(n):
         e_out[t] = e
         oc = e < e_max - slack
         od = e > e_min + slack
-        kind = 0
-        cc = p_max
-        cd = p_max
-        if (uses_c[t] and not oc) or (uses_d[t] and not od):
-            kind = 1
-            cc = p_max if oc else 0.0
-            cd = p_max if od else 0.0
-        need = False
-        if kind == 0:
-            de = de_free[t]
-        elif (known[t] and abs(known_caps[t, 0] - cc) <= tol
-              and abs(known_caps[t, 1] - cd) <= tol):
-            de = known_de[t]
+        pat = (2 if oc else 0) + (1 if od else 0)
+        cc = p_max if oc else 0.0
+        cd = p_max if od else 0.0
+        src = -1
+        if known[t, pat]:
+            src = pat
+        else:
+            for q in (3, 2, 1, 0):
+                if q != pat and known[t, q]:
+                    ve = known_ve[t, q]
+                    qc = p_max if q >= 2 else 0.0
+                    qd = p_max if q % 2 == 1 else 0.0
+                    if abs(_ess_current(ve, cc, cd, v_ch, v_dis, droop, kink)
+                           - _ess_current(ve, qc, qd, v_ch, v_dis, droop, kink)) <= tol_a:
+                        src = q
+                        break
+        if src >= 0:
+            de = known_de[t, src]
         else:
             de = 0.0
-            need = True
+            for q in (3, 2, 1, 0, 4):
+                if known[t, q]:
+                    de = known_de[t, q]
+                    break
+            if not oc:
+                de = min(de, 0.0)
+            if not od:
+                de = max(de, 0.0)
+        kind = pat
         after = e + de
         if after > e_max + slack or after < e_min - slack:
-            kind = 2
+            kind = 4
             cc = min(p_max, max(e_max - e, 0.0) / (eta_c * dt))
             cd = min(p_max, max(e - e_min, 0.0) * eta_d / dt)
-            if (known[t] and abs(known_caps[t, 0] - cc) <= tol
-                    and abs(known_caps[t, 1] - cd) <= tol):
-                de = known_de[t]
-                need = False
+            if (known[t, 4] and abs(cut_caps[t, 0] - cc) <= tol
+                    and abs(cut_caps[t, 1] - cd) <= tol):
+                de = known_de[t, 4]
+                src = 4
             else:
                 de = eta_c * cc * dt if de > 0 else -cd * dt / eta_d
-                need = True
+                src = -1
             e = min(max(e + de, e_min), e_max)
         else:
             e = after
         caps_out[t, 0] = cc
         caps_out[t, 1] = cd
         kind_out[t] = kind
-        need_out[t] = need
+        src_out[t] = src
+        need_out[t] = src < 0
     return e
 
 
 @_jit
-def periodic_start(de_free, uses_c, uses_d, known, known_de, known_caps, p_max, e_min,
-                   e_max, eta_c, eta_d, dt, slack, tol, passes):
+def periodic_start(known, known_de, known_ve, cut_caps, p_max, e_min, e_max, eta_c, eta_d,
+                   dt, slack, v_ch, v_dis, droop, kink, tol_a, tol, passes):
     """The start e0 [J] from which :func:`soc_walk` ends where it began, by bisection on
     F(e0) - e0 (F, the energy at the end, is continuous and rises with e0 at a slope of
     at most 1, so F(e0) - e0 falls: one root interval)."""
-    n = len(de_free)
+    n = len(known)
     caps = np.empty((n, 2))
     kind = np.empty(n, dtype=np.int64)
+    src = np.empty(n, dtype=np.int64)
     e_s = np.empty(n)
     need = np.empty(n, dtype=np.bool_)
     lo = e_min
@@ -774,8 +800,9 @@ def periodic_start(de_free, uses_c, uses_d, known, known_de, known_caps, p_max, 
     mid = 0.5 * (lo + hi)
     for _ in range(passes):
         mid = 0.5 * (lo + hi)
-        gain = soc_walk(mid, de_free, uses_c, uses_d, known, known_de, known_caps, p_max,
-                        e_min, e_max, eta_c, eta_d, dt, slack, caps, kind, e_s, need) - mid
+        gain = soc_walk(mid, known, known_de, known_ve, cut_caps, p_max, e_min, e_max,
+                        eta_c, eta_d, dt, slack, v_ch, v_dis, droop, kink, tol_a, caps, kind,
+                        src, e_s, need) - mid
         if abs(gain) <= tol:
             return mid
         if gain > 0:

@@ -922,73 +922,106 @@ def _solve_storage_one(model: NetworkModel, x: np.ndarray, track: np.ndarray,
                        p: np.ndarray, dt_s: float, tol_v: float, max_iter: int,
                        t_s: np.ndarray | None, e0_j: np.ndarray | None, cache: StepCache,
                        periodic: bool) -> NetworkResult | None:
-    """A window with one ESS, as :func:`_solve_with_storage` keeps it, from far fewer
-    solves: every step is solved once with both sides of the ESS open (in one batch, as
-    the network without storage); the state of charge is then walked through the window
-    (:func:`essize._netkernel.soc_walk`), and only the steps where the walk finds a side
-    closed that the open solution uses, or the storage overfilling (overdrawing), are
-    solved with their own caps, the walk repeated with their energies until it asks for
-    no new step. A step's solution depends on the caps only, not on the stored energy
+    """A window with one ESS, as :func:`_solve_with_storage` keeps it, from few solves:
+    the window is first solved step by step from ``e0_j`` (:func:`_solve_storage_seq`,
+    one compiled call, each step once with the caps its stored energy gives); those
+    solutions are kept by caps pattern (each side open or closed, or cut to the room
+    left) in ``cache``. The state of charge is then walked through the window
+    (:func:`essize._netkernel.soc_walk`), and only the steps where the walk meets caps
+    whose solution is not known (nor equal to a known one: the same ESS current under
+    both caps) are solved, the walk repeated with their energies until it asks for no
+    new step. A step's solution depends on the caps only, not on the stored energy
     (:class:`StepCache`), so this is the same run. ``periodic``: start from the energy e0
     the window ends with (bisection on the walk, whose end rises with e0 at a slope of at
     most 1, :func:`essize._netkernel.periodic_start`), exact where the walk is: the
     storage's own solutions of every step it needs are solved (and the result checked by
     :func:`simulate_fleet`). None where the walk does not settle (then the general path)."""
     ess = model.ess
-    open_ = cache.open_solution(model, x, track, p, tol_v, max_iter, t_s)
-    on = track != IDLE_TRACK
-    pf = open_["p_ess_w"][:, 0]
-    de_free = np.where(pf > 0, ess.eta_c[0] * pf, pf / ess.eta_d[0]) * dt_s
-    ve = open_["v_ess_v"]
-    i_c = _threshold_device(ve, ess.v_ch, ess.droop_ohm, ess.p_max_w, -1.0)[0][:, 0]
-    i_d = _threshold_device(ve, ess.v_dis, ess.droop_ohm, ess.p_max_w, 1.0)[0][:, 0]
-    uses_c, uses_d = np.abs(i_c) > TOL_A, np.abs(i_d) > TOL_A
     n = len(x)
-    scal = (float(ess.p_max_w[0]), float(ess.e_min_j[0]), float(ess.e_max_j[0]),
-            float(ess.eta_c[0]), float(ess.eta_d[0]), float(dt_s),
-            float(1e-9 * ess.e_max_j[0]))
+    p_max = float(ess.p_max_w[0])
+    scal = (p_max, float(ess.e_min_j[0]), float(ess.e_max_j[0]), float(ess.eta_c[0]),
+            float(ess.eta_d[0]), float(dt_s), float(1e-9 * ess.e_max_j[0]),
+            float(ess.v_ch[0]), float(ess.v_dis[0]), float(ess.droop_ohm[0]), KINK_V, TOL_A)
+    e0 = float(ess.e0_j[0] if e0_j is None else np.asarray(e0_j, dtype=float).reshape(-1)[0])
+    on = track != IDLE_TRACK
     known = cache.known
     if known is None:
-        known = cache.known = {"mask": np.zeros(n, dtype=bool), "de": np.zeros(n),
-                               "caps": np.zeros((n, 2)), "fields": {}}
+        # by pattern 2 (charging open) + (discharging open), and 4 (cut to the room left)
+        known = cache.known = {"mask": np.zeros((n, 5), dtype=bool), "de": np.zeros((n, 5)),
+                               "ve": np.zeros((n, 5)), "cut": np.zeros((n, 2)), "batches": []}
+        first = _solve_storage_seq(model, x, track, p, dt_s, tol_v, max_iter, t_s,
+                                   np.array([e0]), caps_out=True)
+        res, caps = first
+        cache.solved_steps += n
+        e = res.e_ess_j[:, 0]
+        slack = scal[6]
+        pat_c = np.where(e < scal[2] - slack, p_max, 0.0)
+        pat_d = np.where(e > scal[1] + slack, p_max, 0.0)
+        cut = (caps[:, 0] != pat_c) | (caps[:, 1] != pat_d)
+        slot = np.where(cut, 4, 2 * (pat_c > 0) + (pat_d > 0))
+        _keep_solutions(known, ess, dt_s, np.arange(n), slot, caps, res)
     caps = np.empty((n, 2))
     kind = np.empty(n, dtype=np.int64)
+    src = np.empty(n, dtype=np.int64)
     e_s = np.empty(n)
     need = np.empty(n, dtype=bool)
-    e0 = float(ess.e0_j[0] if e0_j is None else np.asarray(e0_j, dtype=float).reshape(-1)[0])
+    args = (known["mask"], known["de"], known["ve"], known["cut"], *scal)
     for _ in range(STORAGE_ROUNDS):
         if periodic:
-            e0 = float(_netkernel.periodic_start(
-                de_free, uses_c, uses_d, known["mask"], known["de"], known["caps"], *scal,
-                1e-3 * PERIODIC_TOL * scal[2], 200))
-        _netkernel.soc_walk(e0, de_free, uses_c, uses_d, known["mask"], known["de"],
-                            known["caps"], *scal, caps, kind, e_s, need)
+            e0 = float(_netkernel.periodic_start(*args, 1e-3 * PERIODIC_TOL * scal[2], 200))
+        _netkernel.soc_walk(e0, *args, caps, kind, src, e_s, need)
         rows = np.flatnonzero(need)
         if not len(rows):
             break
-        v0 = _view_nodes(open_, rows)
+        # from a solution of the step known already (the Newton iteration then local)
+        v0 = _known_nodes(known, rows)
         v0 = np.where(np.isfinite(v0), v0, 0.98 * float(np.min(model.u0_v)))
         solved = _masked(_solve_chunk(model, x[rows], track[rows], p[rows], tol_v, max_iter,
                                       rows, t_s, caps[rows][:, None, :], v0=v0), on[rows])
         cache.solved_steps += len(rows)
-        pe = solved.p_ess_w[:, 0]
-        known["de"][rows] = np.where(pe > 0, ess.eta_c[0] * pe, pe / ess.eta_d[0]) * dt_s
-        known["caps"][rows] = caps[rows]
-        known["mask"][rows] = True
-        for f in NetworkResult.__dataclass_fields__:
-            a = getattr(solved, f)
-            store = known["fields"].setdefault(f, np.zeros((n, *a.shape[1:]), dtype=a.dtype))
-            store[rows] = a
+        _keep_solutions(known, ess, dt_s, rows, kind[rows], caps[rows], solved)
     else:
         return None
-    out = {f: a.copy() for f, a in open_.items()}
-    moved = kind != 0
-    for f, a in out.items():
-        if moved.any():
-            a[moved] = known["fields"][f][moved]
-    cache.borrowed_steps += int((~moved).sum())
+    # every step's result from the batch that solved the slot it takes (the last, for a cut)
+    batches = known["batches"]
+    out = {f: getattr(batches[0][2], f).copy() for f in NetworkResult.__dataclass_fields__}
+    for rows, slot, res in batches[1:]:
+        take = src[rows] == slot
+        if take.any():
+            for f, a in out.items():
+                a[rows[take]] = getattr(res, f)[take]
+    cache.borrowed_steps += int((src != kind).sum())
     out["e_ess_j"] = e_s[:, None].copy()
     return NetworkResult(**out)
+
+
+def _known_nodes(known: dict, rows: np.ndarray) -> np.ndarray:
+    """Node voltages (rows, nodes) [V] of a solution known at each of the steps ``rows``
+    (the last batch's that solved the step)."""
+    v0 = np.full((len(rows), known["batches"][0][2].v_nodes.shape[1]), np.nan)
+    where = np.full(known["mask"].shape[0], -1)
+    where[rows] = np.arange(len(rows))
+    for b_rows, _slot, res in known["batches"]:
+        at = where[b_rows]
+        hit = at >= 0
+        if hit.any():
+            v0[at[hit]] = res.v_nodes[hit]
+    return v0
+
+
+def _keep_solutions(known: dict, ess: EssModel, dt_s: float, rows: np.ndarray,
+                    slot: np.ndarray, caps: np.ndarray, res: NetworkResult) -> None:
+    """Keep the solutions ``res`` of steps ``rows`` in their slots of ``known`` (caps
+    pattern 0-3, or 4 cut with ``caps`` [W]): the energy each stores in a step
+    (eta_c P dt charging, P dt / eta_d discharging, P > 0 charging) [J], the ESS voltage
+    [V] and the batch itself (its fields, taken at the end)."""
+    pe = res.p_ess_w[:, 0]
+    known["de"][rows, slot] = np.where(pe > 0, ess.eta_c[0] * pe, pe / ess.eta_d[0]) * dt_s
+    known["ve"][rows, slot] = res.v_ess_v[:, 0]
+    known["mask"][rows, slot] = True
+    cut = slot == 4
+    known["cut"][rows[cut]] = caps[cut]
+    known["batches"].append((rows, slot, res))
 
 
 def _view_nodes(fields: dict[str, np.ndarray], rows: np.ndarray) -> np.ndarray:
@@ -1215,10 +1248,9 @@ def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
             lev[floats] = level[:, None]
         else:
             p_max = model.ess.p_max_w
-            for k, pattern in enumerate(((0.0, 0.0), (0.0, 1.0), (1.0, 0.0), (1.0, 1.0))):
-                c_k = np.broadcast_to(np.stack([p_max * pattern[0], p_max * pattern[1]],
-                                               axis=-1), (n_steps, model.n_ess, 2))
-                floats, level = _floating(model, p, c_k)
+            patterns = [np.stack([p_max * a, p_max * b], axis=-1)
+                        for a, b in ((0.0, 0.0), (0.0, 1.0), (1.0, 0.0), (1.0, 1.0))]
+            for k, (floats, level) in enumerate(_floating_each(model, p, patterns)):
                 lev[floats, k] = level
     mask = width is not None
     if width is None:
@@ -1237,6 +1269,8 @@ def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
         caps_k = np.zeros((n_steps, n_e, 2))
         if n_e:
             caps_k[:] = model.ess.p_max_w[None, :, None]
+    elif seq is not None:   # the caller's array: each step's caps written there
+        caps_k = caps
     else:
         caps_k = np.array(np.broadcast_to(caps, (n_steps, n_e, 2)), dtype=float, order="C")
     iterations = np.zeros(n_steps, dtype=np.int64)
@@ -1282,7 +1316,8 @@ def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
 
 def _solve_storage_seq(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
                        dt_s: float, tol_v: float, max_iter: int, t_s: np.ndarray | None,
-                       e0_j: np.ndarray | None) -> NetworkResult:
+                       e0_j: np.ndarray | None, caps_out: bool = False
+                       ) -> NetworkResult | tuple[NetworkResult, np.ndarray]:
     """A run with one ESS followed step by step in one compiled call: each step solved
     once with the caps its stored energy gives (a side open while there is room), from a
     cold start, and a step that would overfill (overdraw) solved again, from there, with
@@ -1295,7 +1330,7 @@ def _solve_storage_seq(model: NetworkModel, x: np.ndarray, track: np.ndarray, p:
     on = track != IDLE_TRACK
     res = _solve_chunk_compiled(model, x, track, p, tol_v, max_iter, 0, t_s, caps, None,
                                 False, seq=(float(dt_s), e0))
-    return _masked(res, on)
+    return (_masked(res, on), caps[:, 0]) if caps_out else _masked(res, on)
 
 
 @lru_cache(maxsize=16)
@@ -1318,6 +1353,37 @@ def _warm_plan(n_steps: int) -> tuple[np.ndarray, np.ndarray]:
     order = np.concatenate([even[order_e], odd])
     order.flags.writeable = src.flags.writeable = False
     return order, src
+
+
+def _floating_each(model: NetworkModel, p: np.ndarray, patterns: list[np.ndarray]
+                   ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """:func:`_floating` for each of several caps (ESS, 2) [W] the same at every step,
+    the steps where no train draws and their levels found once."""
+    idle, level, trial = _float_trial(model, p)
+    out = []
+    for caps in patterns:
+        if not len(idle):
+            out.append((idle, level))
+            continue
+        i_q, _ = _device_currents(model, trial, p[idle], model.n_bond, None,
+                                  np.broadcast_to(caps, (len(idle), *caps.shape)))
+        ok = np.all(np.abs(i_q) <= TOL_A, axis=1)
+        out.append((idle[ok], level[ok]))
+    return out
+
+
+def _float_trial(model: NetworkModel, p: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The steps where no train draws, the level each would float at [V] and every node
+    at that level (:func:`_floating`)."""
+    idle = np.flatnonzero(np.all(p <= TOL_A * float(np.max(model.u0_v)), axis=1))
+    floor = float(np.max(model.u0_v)) + KINK_V
+    braking = p[idle] < 0.0
+    held = np.where(braking, chopper_voltage(model.u_regen_max_v, np.maximum(-p[idle], 0.0)),
+                    0.0).max(axis=1, initial=0.0)
+    level = np.maximum(floor, held * (1.0 + 1e-12))
+    trial = np.broadcast_to(level[:, None], (len(idle), model.n_bond + p.shape[1]))
+    return idle, level, trial
 
 
 def _floating(model: NetworkModel, p: np.ndarray, caps: np.ndarray | None
