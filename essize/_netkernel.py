@@ -540,7 +540,14 @@ def solve_steps(x, track, p, width, v, order, src, warm, level, caps, clip, cold
     eta_c, eta_d, dt [s], slack [J], E_0 [J]; a side open while there is room beyond the
     slack), written to ``caps``; a step that would overfill (overdraw) is solved again,
     from its solution, with both powers cut to the room left and the energy clipped to the
-    bound (network._solve_with_storage); ``e_out`` the energy at each step's start [J]."""
+    bound (network._solve_with_storage); ``e_out`` the energy at each step's start [J].
+    ``seq[9]``: the most laps round the window (a periodic window), each from where the
+    one before ended, until one ends where it began to ``seq[12]`` [J]; a later lap
+    solves a step again (from its solution) only where its caps differ from the lap
+    before's and the ESS current at that solution differs under them (:func:`_ess_current`,
+    beyond TOL_A); after a lap touching neither bound, the next starts shifted past the
+    room left to the bound it drifts to. Written back: ``seq[10]`` the energy at the end
+    [J], ``seq[11]`` the steps solved in later laps."""
     n_full = x.shape[1]
     n_tr = v.shape[1] - len(xb)
     n_b = len(xb)
@@ -578,80 +585,153 @@ def solve_steps(x, track, p, width, v, order, src, warm, level, caps, clip, cold
     tc = np.zeros(max(n_tr, 1), dtype=np.int64)
     pc = np.zeros(max(n_tr, 1))
     e = seq[8]
-    for t in order:
-        w = width[t]
-        n = n_b + w
-        # the step's train columns: all in order, or (fewer) those in service first
-        if w < n_full:
-            m = 0
-            for j in range(n_full):
-                if track[t, j] == 0 or track[t, j] == 1:
-                    cols[m] = j
-                    m += 1
-            for j in range(n_full):
-                if m >= w:
-                    break
-                if not (track[t, j] == 0 or track[t, j] == 1):
-                    cols[m] = j
-                    m += 1
-        else:
-            for j in range(w):
-                cols[j] = j
-        for q in range(w):
-            xc[q] = x[t, cols[q]]
-            tc[q] = track[t, cols[q]]
-            pc[q] = p[t, cols[q]]
-        xt = xc[:w]
-        trt = tc[:w]
-        pt = pc[:w]
-        vt = v[t, :n]
-        if src[t, 0] >= 0:
-            for k in range(n):
-                vt[k] = 0.5 * (v[src[t, 0], k] + v[src[t, 1], k])
-        elif not warm[t]:
-            vt[:] = cold[:n]
-        if seq[0] > 0:
-            e_out[t] = e
-            caps[t, 0, 0] = seq[1] if e < seq[3] - seq[7] else 0.0
-            caps[t, 0, 1] = seq[1] if e > seq[2] + seq[7] else 0.0
-        n_sec, n_idle = _setup(xt, trt, xb, order_b, n_b, r_track, c, st, sg, cnt,
-                               g_l, g_r, g_dir, sec_a, sec_b, sec_g, idle)
-        geo[0], geo[1], geo[2] = n_sec, n_idle, rank0
-        for j in range(w):
-            tj = trt[j]
-            g_diag[j] = g_l[j] + g_r[j] if (tj == 0 or tj == 1) else g_stub
-            pj = pt[j]
-            v_star[j] = (0.5 * (u_max + math.sqrt(u_max**2 + 4.0 * max(-pj, 0.0) / c[CHOP]))
-                         if pj < 0 else np.inf)
-        wk = (i_dev[:n], di[:n], f[:n], dv[:n], prev[:n], dneg[:n], st, sg, cnt, g_l, g_r,
-              g_dir, sec_a, sec_b, sec_g, idle, y, cp, rd, ru, rl, rr, order_b, geo)
-        ct = caps[t]
-        it = i_fin[:n]
-        args = (pt, ct, tol_v, max_iter, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop,
-                e_ch, e_dis, e_droop, u_max, u_full, u_zero, c, g_diag, v_star, wk)
-        for attempt in range(2):
-            its, ok_t = _one_step(vt, warm[t] or attempt > 0, clip, level[t], ct, pt,
-                                  cold[:n], n_b, u_max, c, args)
-            status[t] = OK if ok_t else FAILED
-            iterations[t] = its
-            losses[t] = _losses(vt, n_sec, sec_a, sec_b, sec_g, order_b, idle, n_idle, n_b,
-                                g_stub)
-            _currents(vt, pt, ct, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop, e_ch,
-                      e_dis, e_droop, u_max, u_full, u_zero, g_diag, False, False, True, c,
-                      it, di)
-            if seq[0] == 0 or not ok_t:
+    laps = int(seq[9]) if seq[0] > 0 else 1
+    n_steps = len(width)
+    was_cut = np.zeros(n_steps, dtype=np.bool_)
+    e_next = np.zeros(n_steps)
+    n_later = 0
+    e_lap = e
+    touched = False
+    top = -np.inf
+    bottom = np.inf
+    for lap in range(laps):
+        if lap > 0:
+            # laps round a periodic window, each from where the one before ended, until
+            # one ends where it began; after a lap that touched neither bound (its end
+            # then moves with its start: slope 1), the start shifted past the room left to
+            # the bound it drifts to, so that the next lap saturates there and forgets it
+            # (as network.simulate_fleet's fixed point)
+            top = max(top, e)
+            bottom = min(bottom, e)
+            if abs(e - e_lap) <= seq[12]:
                 break
-            pe = -it[n_s] * vt[n_s]
-            after = e + (seq[4] * pe if pe > 0 else pe / seq[5]) * seq[6]
-            if attempt == 0 and (after > seq[3] + seq[7] or after < seq[2] - seq[7]):
-                # overfilling (overdrawing): the step again, its powers cut to the room
-                ct[0, 0] = min(seq[1], max(seq[3] - e, 0.0) / (seq[4] * seq[6]))
-                ct[0, 1] = min(seq[1], max(e - seq[2], 0.0) * seq[5] / seq[6])
-                continue
-            e = min(max(after, seq[2]), seq[3]) if attempt > 0 else after
-            break
-        _step_results(t, vt, it, pt, cols, w, n_s, n_e, n_b, u0, r_s, r_loss, inv_eta,
-                      c[KINK], mask, trt, out_tr, out_s, out_e, out_b)
+            if not touched:
+                e = e + (seq[3] - top) if e > e_lap else e - (bottom - seq[2])
+            e_lap = e
+        touched = False
+        top = -np.inf
+        bottom = np.inf
+        for t in order:
+            a0 = 0
+            if seq[0] > 0:
+                top = max(top, e)
+                bottom = min(bottom, e)
+                if e >= seq[3] - seq[7] or e <= seq[2] + seq[7]:
+                    touched = True
+            if lap > 0:
+                # the window again from where it ended: a step is solved again only where its
+                # caps differ from the lap before's (a solution depends on the caps only)
+                if e == e_out[t]:
+                    e = e_next[t]
+                    continue
+                e_out[t] = e
+                cc = seq[1] if e < seq[3] - seq[7] else 0.0
+                cd = seq[1] if e > seq[2] + seq[7] else 0.0
+                if not was_cut[t] and (cc != caps[t, 0, 0] or cd != caps[t, 0, 1]):
+                    # the same solution where the ESS passes the same current under both
+                    # caps (within the solver's balance TOL_A: it solves both)
+                    ve = out_e[0, t, 0]
+                    if abs(_ess_current(ve, cc, cd, e_ch[0], e_dis[0], e_droop[0], c[KINK])
+                           - _ess_current(ve, caps[t, 0, 0], caps[t, 0, 1], e_ch[0],
+                                          e_dis[0], e_droop[0], c[KINK])) <= c[TOLA]:
+                        caps[t, 0, 0] = cc
+                        caps[t, 0, 1] = cd
+                if not was_cut[t] and cc == caps[t, 0, 0] and cd == caps[t, 0, 1]:
+                    pe = out_e[1, t, 0]
+                    after = e + (seq[4] * pe if pe > 0 else pe / seq[5]) * seq[6]
+                    if not (after > seq[3] + seq[7] or after < seq[2] - seq[7]):
+                        e = after
+                        e_next[t] = e
+                        continue
+                    caps[t, 0, 0] = min(seq[1], max(seq[3] - e, 0.0) / (seq[4] * seq[6]))
+                    caps[t, 0, 1] = min(seq[1], max(e - seq[2], 0.0) * seq[5] / seq[6])
+                    a0 = 1
+                else:
+                    caps[t, 0, 0] = cc
+                    caps[t, 0, 1] = cd
+                n_later += 1
+            w = width[t]
+            n = n_b + w
+            # the step's train columns: all in order, or (fewer) those in service first
+            if w < n_full:
+                m = 0
+                for j in range(n_full):
+                    if track[t, j] == 0 or track[t, j] == 1:
+                        cols[m] = j
+                        m += 1
+                for j in range(n_full):
+                    if m >= w:
+                        break
+                    if not (track[t, j] == 0 or track[t, j] == 1):
+                        cols[m] = j
+                        m += 1
+            else:
+                for j in range(w):
+                    cols[j] = j
+            for q in range(w):
+                xc[q] = x[t, cols[q]]
+                tc[q] = track[t, cols[q]]
+                pc[q] = p[t, cols[q]]
+            xt = xc[:w]
+            trt = tc[:w]
+            pt = pc[:w]
+            vt = v[t, :n]
+            if lap > 0:
+                pass    # from its solution with the lap before's caps
+            elif src[t, 0] >= 0:
+                for k in range(n):
+                    vt[k] = 0.5 * (v[src[t, 0], k] + v[src[t, 1], k])
+            elif not warm[t]:
+                vt[:] = cold[:n]
+            if seq[0] > 0 and lap == 0:
+                e_out[t] = e
+                caps[t, 0, 0] = seq[1] if e < seq[3] - seq[7] else 0.0
+                caps[t, 0, 1] = seq[1] if e > seq[2] + seq[7] else 0.0
+            n_sec, n_idle = _setup(xt, trt, xb, order_b, n_b, r_track, c, st, sg, cnt,
+                                   g_l, g_r, g_dir, sec_a, sec_b, sec_g, idle)
+            geo[0], geo[1], geo[2] = n_sec, n_idle, rank0
+            for j in range(w):
+                tj = trt[j]
+                g_diag[j] = g_l[j] + g_r[j] if (tj == 0 or tj == 1) else g_stub
+                pj = pt[j]
+                v_star[j] = (0.5 * (u_max + math.sqrt(u_max**2 + 4.0 * max(-pj, 0.0) / c[CHOP]))
+                             if pj < 0 else np.inf)
+            wk = (i_dev[:n], di[:n], f[:n], dv[:n], prev[:n], dneg[:n], st, sg, cnt, g_l, g_r,
+                  g_dir, sec_a, sec_b, sec_g, idle, y, cp, rd, ru, rl, rr, order_b, geo)
+            ct = caps[t]
+            it = i_fin[:n]
+            args = (pt, ct, tol_v, max_iter, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop,
+                    e_ch, e_dis, e_droop, u_max, u_full, u_zero, c, g_diag, v_star, wk)
+            cut_now = a0 > 0
+            for attempt in range(a0, 2):
+                its, ok_t = _one_step(vt, warm[t] or attempt > 0 or lap > 0, clip, level[t],
+                                      ct, pt, cold[:n], n_b, u_max, c, args)
+                status[t] = OK if ok_t else FAILED
+                iterations[t] = its
+                losses[t] = _losses(vt, n_sec, sec_a, sec_b, sec_g, order_b, idle, n_idle, n_b,
+                                    g_stub)
+                _currents(vt, pt, ct, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop, e_ch,
+                          e_dis, e_droop, u_max, u_full, u_zero, g_diag, False, False, True, c,
+                          it, di)
+                if seq[0] == 0 or not ok_t:
+                    break
+                pe = -it[n_s] * vt[n_s]
+                after = e + (seq[4] * pe if pe > 0 else pe / seq[5]) * seq[6]
+                if attempt == 0 and (after > seq[3] + seq[7] or after < seq[2] - seq[7]):
+                    # overfilling (overdrawing): the step again, its powers cut to the room
+                    ct[0, 0] = min(seq[1], max(seq[3] - e, 0.0) / (seq[4] * seq[6]))
+                    ct[0, 1] = min(seq[1], max(e - seq[2], 0.0) * seq[5] / seq[6])
+                    cut_now = True
+                    continue
+                e = min(max(after, seq[2]), seq[3]) if attempt > 0 else after
+                break
+            was_cut[t] = cut_now
+            touched = touched or cut_now
+            e_next[t] = e
+            _step_results(t, vt, it, pt, cols, w, n_s, n_e, n_b, u0, r_s, r_loss, inv_eta,
+                          c[KINK], mask, trt, out_tr, out_s, out_e, out_b)
+    seq[10] = e
+    seq[11] = n_later
 
 
 @_jit

@@ -743,27 +743,9 @@ class StepCache:
         self._steps: dict[tuple[int, bytes], NetworkResult] = {}
         self.solved_steps = 0     # steps the solver was asked for (statistics)
         self.borrowed_steps = 0   # steps taken from another pattern's solution
-        # one ESS (network._solve_storage_one): every step with both sides open, and the
-        # steps solved with other caps (their caps, stored energy and fields)
-        self._open: dict[str, np.ndarray] | None = None
+        # one ESS (network._solve_storage_one): the steps' solutions by caps pattern
+        # (their stored energy, ESS voltage, cut caps and the batches that solved them)
         self.known: dict | None = None
-
-    def open_solution(self, model: NetworkModel, x: np.ndarray, track: np.ndarray,
-                      p: np.ndarray, tol_v: float, max_iter: int, t_s: np.ndarray | None
-                      ) -> dict[str, np.ndarray]:
-        """Every step of the window with every ESS side open at its rating, solved once
-        in one batch (the warm starts of the network without storage)."""
-        if self._open is None:
-            caps = np.stack([model.ess.p_max_w, model.ess.p_max_w], axis=-1)
-            on = track != IDLE_TRACK
-            parts = [_solve_compact(model, x[s:s + CHUNK_STEPS], track[s:s + CHUNK_STEPS],
-                                    p[s:s + CHUNK_STEPS], on[s:s + CHUNK_STEPS], tol_v,
-                                    max_iter, s, t_s, caps, plan=True)
-                     for s in range(0, len(x), CHUNK_STEPS)]
-            res = _join(parts)
-            self.solved_steps += len(x)
-            self._open = {f: getattr(res, f) for f in NetworkResult.__dataclass_fields__}
-        return self._open
 
     def stack(self, model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
               tol_v: float, max_iter: int, t_s: np.ndarray | None, k: int, end: int,
@@ -916,6 +898,7 @@ def _solve_with_storage(model: NetworkModel, x: np.ndarray, track: np.ndarray,
 
 
 STORAGE_ROUNDS = 20   # rounds of solving the steps a state-of-charge walk asks for
+STORAGE_LAPS = 6      # laps round a periodic window solved step by step (_solve_storage_one)
 
 
 def _solve_storage_one(model: NetworkModel, x: np.ndarray, track: np.ndarray,
@@ -924,9 +907,14 @@ def _solve_storage_one(model: NetworkModel, x: np.ndarray, track: np.ndarray,
                        periodic: bool) -> NetworkResult | None:
     """A window with one ESS, as :func:`_solve_with_storage` keeps it, from few solves:
     the window is first solved step by step from ``e0_j`` (:func:`_solve_storage_seq`,
-    one compiled call, each step once with the caps its stored energy gives); those
-    solutions are kept by caps pattern (each side open or closed, or cut to the room
-    left) in ``cache``. The state of charge is then walked through the window
+    one compiled call, each step once with the caps its stored energy gives; periodic:
+    up to ``STORAGE_LAPS`` laps round the window, each from where the one before ended,
+    a step solved again only where its caps differ from the lap before's and its ESS
+    current with them too, a lap that touched neither bound followed by one started
+    past the room to the bound it drifts to; done where a lap ends where it began, to
+    1e-9 of the capacity). Those solutions are kept by caps pattern (each side open or
+    closed, or cut to the room left) in ``cache``. The state of charge is then walked
+    through the window
     (:func:`essize._netkernel.soc_walk`), and only the steps where the walk meets caps
     whose solution is not known (nor equal to a known one: the same ESS current under
     both caps) are solved, the walk repeated with their energies until it asks for no
@@ -949,10 +937,15 @@ def _solve_storage_one(model: NetworkModel, x: np.ndarray, track: np.ndarray,
         # by pattern 2 (charging open) + (discharging open), and 4 (cut to the room left)
         known = cache.known = {"mask": np.zeros((n, 5), dtype=bool), "de": np.zeros((n, 5)),
                                "ve": np.zeros((n, 5)), "cut": np.zeros((n, 2)), "batches": []}
-        first = _solve_storage_seq(model, x, track, p, dt_s, tol_v, max_iter, t_s,
-                                   np.array([e0]), caps_out=True)
-        res, caps = first
-        cache.solved_steps += n
+        # periodic: twice round the window, the second lap from where the first ended
+        # (only the steps whose caps differ solved again): where the storage forgets its
+        # start (it fills or empties), the second lap ends where it began
+        info = np.zeros(2)
+        res, caps = _solve_storage_seq(model, x, track, p, dt_s, tol_v, max_iter, t_s,
+                                       np.array([e0]), caps_out=True,
+                                       laps=STORAGE_LAPS if periodic else 1,
+                                       info=info)
+        cache.solved_steps += n + int(info[1])
         e = res.e_ess_j[:, 0]
         slack = scal[6]
         pat_c = np.where(e < scal[2] - slack, p_max, 0.0)
@@ -960,6 +953,8 @@ def _solve_storage_one(model: NetworkModel, x: np.ndarray, track: np.ndarray,
         cut = (caps[:, 0] != pat_c) | (caps[:, 1] != pat_d)
         slot = np.where(cut, 4, 2 * (pat_c > 0) + (pat_d > 0))
         _keep_solutions(known, ess, dt_s, np.arange(n), slot, caps, res)
+        if periodic and abs(info[0] - e[0]) <= 1e-3 * PERIODIC_TOL * scal[2]:
+            return res
     caps = np.empty((n, 2))
     kind = np.empty(n, dtype=np.int64)
     src = np.empty(n, dtype=np.int64)
@@ -1232,7 +1227,10 @@ def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
     the same iteration step by step, the same results to rounding. ``plan``: the order
     of the steps and each one's two source steps whose mean it starts from (-1: cold),
     the warm starts of :func:`_two_pass` in one call (``v0`` then unused). ``seq``: one
-    ESS followed step by step (:func:`_solve_storage_seq`), as (dt_s, e0_j). ``width``:
+    ESS followed step by step (:func:`_solve_storage_seq`), as (dt_s, e0_j, laps, info):
+    ``laps`` 2, the window again from where it ended (only the steps whose caps differ
+    solved again), ``info`` (2,) None or filled with the energy at the end [J] and the
+    number of steps solved again. ``width``:
     each step's number of train nodes, its trains in service first (:func:`_solve_compact`;
     the results in the trains' own columns, NaN voltage out of service; ``v0`` then in
     that order); default every train, in column order. ``lev``: the floating levels of
@@ -1277,11 +1275,12 @@ def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
     status = np.zeros(n_steps, dtype=np.int64)
     losses = np.empty(n_steps)
     e_out = np.zeros(n_steps)
-    seq_k = np.zeros(9)
+    seq_k = np.zeros(13)
     if seq is not None:
-        ess, (dt_s, e0) = model.ess, seq
-        seq_k[:] = (1.0, ess.p_max_w[0], ess.e_min_j[0], ess.e_max_j[0], ess.eta_c[0],
-                    ess.eta_d[0], dt_s, 1e-9 * ess.e_max_j[0], e0)
+        ess, (dt_s, e0, laps, info) = model.ess, seq
+        seq_k[:10] = (1.0, ess.p_max_w[0], ess.e_min_j[0], ess.e_max_j[0], ess.eta_c[0],
+                      ess.eta_d[0], dt_s, 1e-9 * ess.e_max_j[0], e0, laps)
+        seq_k[12] = 1e-3 * PERIODIC_TOL * ess.e_max_j[0]   # a lap that ends where it began
         # every step cold, as the stacked solver's stacks: a start from the step before
         # can land a step whose solution is not unique (a chopper at its limit) elsewhere
         src = np.full((n_steps, 2), -1, dtype=np.int64)
@@ -1308,6 +1307,8 @@ def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
         rank[order] = np.arange(n_steps)
         row = int(failed[np.argmin(rank[failed])])     # the first one solved
         _not_converged(offset, row, t_s, max_iter)
+    if seq is not None and info is not None:
+        info[:] = seq_k[10:12]      # the energy at the end [J], the steps solved again
     e_ess = e_out[:, None] if seq is not None else np.zeros((n_steps, n_e))
     return NetworkResult(out_tr[0], out_s[0], out_s[1], out_s[2], p, out_tr[1], out_tr[2],
                          out_tr[3], losses, iterations, out_e[0], out_e[1], e_ess, out_b,
@@ -1316,20 +1317,22 @@ def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
 
 def _solve_storage_seq(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
                        dt_s: float, tol_v: float, max_iter: int, t_s: np.ndarray | None,
-                       e0_j: np.ndarray | None, caps_out: bool = False
+                       e0_j: np.ndarray | None, caps_out: bool = False, laps: int = 1,
+                       info: np.ndarray | None = None
                        ) -> NetworkResult | tuple[NetworkResult, np.ndarray]:
     """A run with one ESS followed step by step in one compiled call: each step solved
     once with the caps its stored energy gives (a side open while there is room), from a
     cold start, and a step that would overfill (overdraw) solved again, from there, with
     its powers cut to the room left: the rule of :func:`_solve_with_storage`, one step at
     a time (a day-mode run, or a window solved once; a periodic window's cyclic start is
-    found by :func:`_solve_storage_one`, whose cache its passes share)."""
+    found by :func:`_solve_storage_one`, whose cache its passes share). ``laps``, ``info``:
+    see :func:`_solve_chunk_compiled`; ``caps_out``: the caps of each step (T, 2) [W] too."""
     e0 = float(model.ess.e0_j[0] if e0_j is None
                else np.asarray(e0_j, dtype=float).reshape(-1)[0])
     caps = np.zeros((len(x), 1, 2))
     on = track != IDLE_TRACK
     res = _solve_chunk_compiled(model, x, track, p, tol_v, max_iter, 0, t_s, caps, None,
-                                False, seq=(float(dt_s), e0))
+                                False, seq=(float(dt_s), e0, laps, info))
     return (_masked(res, on), caps[:, 0]) if caps_out else _masked(res, on)
 
 
