@@ -947,14 +947,15 @@ def _solve_storage_one(model: NetworkModel, x: np.ndarray, track: np.ndarray,
                                        info=info)
         cache.solved_steps += n + int(info[1])
         e = res.e_ess_j[:, 0]
+        if periodic and abs(info[0] - e[0]) <= 1e-3 * PERIODIC_TOL * scal[2]:
+            cache.known = None     # a later pass (another start) solves the window again
+            return res
         slack = scal[6]
         pat_c = np.where(e < scal[2] - slack, p_max, 0.0)
         pat_d = np.where(e > scal[1] + slack, p_max, 0.0)
         cut = (caps[:, 0] != pat_c) | (caps[:, 1] != pat_d)
         slot = np.where(cut, 4, 2 * (pat_c > 0) + (pat_d > 0))
         _keep_solutions(known, ess, dt_s, np.arange(n), slot, caps, res)
-        if periodic and abs(info[0] - e[0]) <= 1e-3 * PERIODIC_TOL * scal[2]:
-            return res
     caps = np.empty((n, 2))
     kind = np.empty(n, dtype=np.int64)
     src = np.empty(n, dtype=np.int64)
