@@ -253,6 +253,42 @@ def test_cyclic_state_of_charge_agrees_with_the_window_repeated(metro, v_ch: flo
                                atol=1e-5)
 
 
+@pytest.mark.parametrize(("v_ch", "v_dis", "e_kwh"), [(800.0, 760.0, 0.5),
+                                                      (795.0, 780.0, 0.2),
+                                                      (800.0, 700.0, 5.0)])
+def test_laps_round_the_window_equal_the_walk_and_bisection(metro, monkeypatch, v_ch: float,
+                                                            v_dis: float,
+                                                            e_kwh: float) -> None:
+    """A steady-state window solved by laps round it in one compiled call (each lap from
+    where the one before ended, only the steps whose caps change solved again) gives the
+    run that the walk and bisection on the solutions by caps pattern give (one lap, then
+    the rounds): the same cyclic state of charge and the same voltages, to the solver's
+    tolerance, and the laps solve few steps more than the window has."""
+    _study, model, tt = metro
+    fleet = tt.fleets["am-peak"]
+    m = dataclasses.replace(model, ess=ess_model([5600.0], p_max_w=2e6, e_max_kwh=e_kwh,
+                                                 v_ch=v_ch, v_dis=v_dis))
+    caches = []
+    init = network.StepCache.__init__
+
+    def keep(self, period):
+        init(self, period)
+        caches.append(self)
+    monkeypatch.setattr(network.StepCache, "__init__", keep)
+    laps = simulate_fleet(m, fleet)
+    assert caches[-1].solved_steps <= 1.5 * len(fleet.t_s)
+    monkeypatch.setattr(network, "STORAGE_LAPS", 1)
+    walk = simulate_fleet(m, fleet)
+    ess = m.ess
+    for run in (laps, walk):
+        assert abs(_cyclic_gain(run)) <= 1e-9 * ess.e_max_j[0]
+    np.testing.assert_allclose(laps.result.e_ess_j, walk.result.e_ess_j, rtol=0,
+                               atol=1e-6 * ess.e_max_j[0])
+    np.testing.assert_allclose(laps.result.v_ess_v, walk.result.v_ess_v, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(laps.result.v_train_v, walk.result.v_train_v, rtol=0,
+                               atol=1e-5)
+
+
 def test_storage_emptying_in_a_long_low_voltage_event_is_cyclic(sat_model) -> None:
     """The jump case: a periodic window with a long heavy draw that empties the storage
     part-way through, and a short brake that refills part of it. The cyclic state exists
