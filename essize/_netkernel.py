@@ -470,38 +470,96 @@ def _drew(v, p, n_b, u_max, chop_s):
     return False
 
 
+@_inline
+def _step_results(t, vt, it, pt, cols, w, n_s, n_e, n_b, u0, r_s, r_loss, inv_eta, kink,
+                  mask, trk, out_tr, out_s, out_e, out_b):
+    """Every quantity of step t from its node voltages ``vt`` [V] and the devices' currents
+    there ``it`` [A], written to the trains' own columns (``cols``): network._results,
+    formula by formula (trains' power -I V drawn > 0; resistor p_train - p where braking;
+    curtailed p - p_train where drawing; ESS -I V charging > 0; AC side of a substation
+    V I_rect + I_rect^2 R_loss + eta_inv V I_inv, with I_rect = relu(U_0 - V) / R)."""
+    for q in range(out_tr.shape[2]):
+        out_tr[0, t, q] = np.nan
+        out_tr[1, t, q] = 0.0
+        out_tr[2, t, q] = 0.0
+        out_tr[3, t, q] = 0.0
+    for q in range(w):
+        j = cols[q]
+        k = n_b + q
+        v = vt[k]
+        pj = pt[q]
+        p_train = -it[k] * v
+        if not mask or trk[q] == 0 or trk[q] == 1:
+            out_tr[0, t, j] = v
+        out_tr[1, t, j] = p_train
+        out_tr[2, t, j] = max(p_train - pj if pj < 0 else 0.0, 0.0)
+        out_tr[3, t, j] = max(pj - p_train if pj > 0 else 0.0, 0.0)
+    for s in range(n_s):
+        vs = vt[s]
+        i_s = it[s]
+        i_rect = _soft_relu(u0[s] - vs, kink)[0] / r_s[s]
+        i_inv = i_s - i_rect
+        out_s[0, t, s] = vs
+        out_s[1, t, s] = i_s
+        out_s[2, t, s] = vs * i_s
+        out_s[3, t, s] = vs * i_rect + i_rect**2 * r_loss[s] + inv_eta[s] * vs * i_inv
+    for e in range(n_e):
+        out_e[0, t, e] = vt[n_s + e]
+        out_e[1, t, e] = -it[n_s + e] * vt[n_s + e]
+    for b in range(n_b - n_s - n_e):
+        out_b[t, b] = vt[n_s + n_e + b]
+
+
 @_jit
-def solve_steps(x, track, p, v, order, src, warm, level, caps, clip, cold, xb, order_b, rank0,
-                n_s, n_e, u0, r_s, inv_on, inv_max, inv_droop, e_ch, e_dis, e_droop, r_track,
-                u_max, u_full, u_zero, c, tol_v, max_iter, iterations, status, losses,
-                i_final, seq, e_out):
-    """Every step of a stack (rows of x, track, p (T, n_tr) [m, -, W]; v (T, n) [V] the
-    start, overwritten by the solution; level (T,) the floating level where the step
-    floats, else NaN; caps (T, n_e, 2) [W]) as network._solve_chunk does it: the Newton
-    iteration from ``v`` (where ``warm``) or cold, a warm start that fails again cold,
-    then, unless ``clip``, the steps whose chopper burnt energy from the line again from
-    there with the limit. Steps are taken in the order ``order``; a step with sources
-    ``src`` (two earlier steps, else -1) starts from their mean (network._two_pass).
-    Fills ``iterations``, ``status`` (OK or FAILED), ``losses`` [W] and ``i_final``
-    (T, n), the currents at the solution with the chopper's limit [A]. ``level`` (T, 4):
-    by caps pattern, 2 (charging open) + (discharging open).
+def solve_steps(x, track, p, width, v, order, src, warm, level, caps, clip, cold, xb,
+                order_b, rank0, n_s, n_e, u0, r_s, inv_on, inv_max, inv_droop, e_ch, e_dis,
+                e_droop, r_track, u_max, u_full, u_zero, c, tol_v, max_iter, iterations,
+                status, losses, seq, e_out, r_loss, inv_eta, mask, out_tr, out_s, out_e,
+                out_b):
+    """Every step of a stack (rows of x, track, p (T, n_trains) [m, -, W]; level (T, 4)
+    the floating level where the step floats, else NaN; caps (T, n_e, 2) [W]) as
+    network._solve_chunk does it: the Newton iteration from ``v`` (where ``warm``) or
+    cold (``cold``), a warm start that fails again cold, then, unless ``clip``, the steps
+    whose chopper burnt energy from the line again from there with the limit. Steps are
+    taken in the order ``order``; a step with sources ``src`` (two earlier steps, else
+    -1) starts from their mean (network._two_pass). ``level`` (T, 4): by caps pattern,
+    2 (charging open) + (discharging open).
+
+    A step with ``width[t]`` below the number of trains is solved with only that many
+    train nodes (network._solve_compact): its trains in service first, then those out of
+    service, each in column order; ``v`` (T, n_bond + max width) [V] holds each step's
+    node voltages in that order (the start where ``warm``, overwritten by the solution).
+    Fills ``iterations``, ``status`` (OK or FAILED), ``losses`` [W] and every result of
+    network._results (:func:`_step_results`) in the trains' own columns: ``out_tr``
+    (4, T, n_trains) train voltage (NaN out of service where ``mask``), power drawn,
+    resistor, curtailed [V, W]; ``out_s`` (4, T, n_s) substation voltage, current, DC
+    and AC power; ``out_e`` (2, T, n_e) ESS voltage and power; ``out_b`` cross bonds' V.
 
     ``seq[0]`` = 1: one ESS followed through the steps in order (network._solve_storage_seq):
     each step's caps from the energy at its start (``seq``: 1, P_max [W], E_min, E_max [J],
     eta_c, eta_d, dt [s], slack [J], E_0 [J]; a side open while there is room beyond the
     slack), written to ``caps``; a step that would overfill (overdraw) is solved again,
     from its solution, with both powers cut to the room left and the energy clipped to the
-    bound (network._solve_with_storage); ``e_out`` the energy at each step's start [J]."""
-    n_tr = x.shape[1]
+    bound (network._solve_with_storage); ``e_out`` the energy at each step's start [J].
+    ``seq[9]``: the most laps round the window (a periodic window), each from where the
+    one before ended, until one ends where it began to ``seq[12]`` [J]; a later lap
+    solves a step again (from its solution) only where its caps differ from the lap
+    before's and the ESS current at that solution differs under them (:func:`_ess_current`,
+    beyond TOL_A); after a lap touching neither bound, the next starts shifted past the
+    room left to the bound it drifts to. Written back: ``seq[10]`` the energy at the end
+    [J], ``seq[11]`` the steps solved in later laps."""
+    n_full = x.shape[1]
+    n_tr = v.shape[1] - len(xb)
     n_b = len(xb)
-    n = n_b + n_tr
     g_stub = c[G_STUB]
-    i_dev = np.empty(n)
-    di = np.empty(n)
-    f = np.empty(n)
-    dv = np.empty(n)
-    prev = np.empty(n)
-    dneg = np.empty(n)
+    nmax = n_b + n_tr
+    i_dev = np.empty(nmax)
+    di = np.empty(nmax)
+    f = np.empty(nmax)
+    dv = np.empty(nmax)
+    prev = np.empty(nmax)
+    dneg = np.empty(nmax)
+    i_fin = np.empty(nmax)
     st = np.zeros((2, max(n_tr, 1)), dtype=np.int64)
     sg = np.zeros((2, max(n_tr, 1)), dtype=np.int64)
     cnt = np.zeros(2, dtype=np.int64)
@@ -522,51 +580,158 @@ def solve_steps(x, track, p, v, order, src, warm, level, caps, clip, cold, xb, o
     geo = np.zeros(3, dtype=np.int64)
     g_diag = np.zeros(max(n_tr, 1))
     v_star = np.zeros(max(n_tr, 1))
+    cols = np.zeros(max(n_full, 1), dtype=np.int64)
+    xc = np.zeros(max(n_tr, 1))
+    tc = np.zeros(max(n_tr, 1), dtype=np.int64)
+    pc = np.zeros(max(n_tr, 1))
     e = seq[8]
-    for t in order:
-        if src[t, 0] >= 0:
-            v[t] = 0.5 * (v[src[t, 0]] + v[src[t, 1]])
-        if seq[0] > 0:
-            e_out[t] = e
-            caps[t, 0, 0] = seq[1] if e < seq[3] - seq[7] else 0.0
-            caps[t, 0, 1] = seq[1] if e > seq[2] + seq[7] else 0.0
-        n_sec, n_idle = _setup(x[t], track[t], xb, order_b, n_b, r_track, c, st, sg, cnt,
-                               g_l, g_r, g_dir, sec_a, sec_b, sec_g, idle)
-        geo[0], geo[1], geo[2] = n_sec, n_idle, rank0
-        for j in range(n_tr):
-            tj = track[t, j]
-            g_diag[j] = g_l[j] + g_r[j] if (tj == 0 or tj == 1) else g_stub
-            pj = p[t, j]
-            v_star[j] = (0.5 * (u_max + math.sqrt(u_max**2 + 4.0 * max(-pj, 0.0) / c[CHOP]))
-                         if pj < 0 else np.inf)
-        wk = (i_dev, di, f, dv, prev, dneg, st, sg, cnt, g_l, g_r, g_dir, sec_a, sec_b,
-              sec_g, idle, y, cp, rd, ru, rl, rr, order_b, geo)
-        vt = v[t]
-        pt = p[t]
-        ct = caps[t]
-        args = (pt, ct, tol_v, max_iter, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop,
-                e_ch, e_dis, e_droop, u_max, u_full, u_zero, c, g_diag, v_star, wk)
-        for attempt in range(2):
-            its, ok_t = _one_step(vt, warm[t] or attempt > 0, clip, level[t], ct, pt, cold, n_b,
-                                  u_max, c, args)
-            status[t] = OK if ok_t else FAILED
-            iterations[t] = its
-            losses[t] = _losses(vt, n_sec, sec_a, sec_b, sec_g, order_b, idle, n_idle, n_b,
-                                g_stub)
-            _currents(vt, pt, ct, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop, e_ch,
-                      e_dis, e_droop, u_max, u_full, u_zero, g_diag, False, False, True, c,
-                      i_final[t], di)
-            if seq[0] == 0 or not ok_t:
+    laps = int(seq[9]) if seq[0] > 0 else 1
+    n_steps = len(width)
+    was_cut = np.zeros(n_steps, dtype=np.bool_)
+    e_next = np.zeros(n_steps)
+    n_later = 0
+    e_lap = e
+    touched = False
+    top = -np.inf
+    bottom = np.inf
+    for lap in range(laps):
+        if lap > 0:
+            # laps round a periodic window, each from where the one before ended, until
+            # one ends where it began; after a lap that touched neither bound (its end
+            # then moves with its start: slope 1), the start shifted past the room left to
+            # the bound it drifts to, so that the next lap saturates there and forgets it
+            # (as network.simulate_fleet's fixed point)
+            top = max(top, e)
+            bottom = min(bottom, e)
+            if abs(e - e_lap) <= seq[12]:
                 break
-            pe = -i_final[t, n_s] * vt[n_s]
-            after = e + (seq[4] * pe if pe > 0 else pe / seq[5]) * seq[6]
-            if attempt == 0 and (after > seq[3] + seq[7] or after < seq[2] - seq[7]):
-                # overfilling (overdrawing): the step again, its powers cut to the room
-                ct[0, 0] = min(seq[1], max(seq[3] - e, 0.0) / (seq[4] * seq[6]))
-                ct[0, 1] = min(seq[1], max(e - seq[2], 0.0) * seq[5] / seq[6])
-                continue
-            e = min(max(after, seq[2]), seq[3]) if attempt > 0 else after
-            break
+            if not touched:
+                e = e + (seq[3] - top) if e > e_lap else e - (bottom - seq[2])
+            e_lap = e
+        touched = False
+        top = -np.inf
+        bottom = np.inf
+        for t in order:
+            a0 = 0
+            if seq[0] > 0:
+                top = max(top, e)
+                bottom = min(bottom, e)
+                if e >= seq[3] - seq[7] or e <= seq[2] + seq[7]:
+                    touched = True
+            if lap > 0:
+                # the window again from where it ended: a step is solved again only where its
+                # caps differ from the lap before's (a solution depends on the caps only)
+                if e == e_out[t]:
+                    e = e_next[t]
+                    continue
+                e_out[t] = e
+                cc = seq[1] if e < seq[3] - seq[7] else 0.0
+                cd = seq[1] if e > seq[2] + seq[7] else 0.0
+                if not was_cut[t] and (cc != caps[t, 0, 0] or cd != caps[t, 0, 1]):
+                    # the same solution where the ESS passes the same current under both
+                    # caps (within the solver's balance TOL_A: it solves both)
+                    ve = out_e[0, t, 0]
+                    if abs(_ess_current(ve, cc, cd, e_ch[0], e_dis[0], e_droop[0], c[KINK])
+                           - _ess_current(ve, caps[t, 0, 0], caps[t, 0, 1], e_ch[0],
+                                          e_dis[0], e_droop[0], c[KINK])) <= c[TOLA]:
+                        caps[t, 0, 0] = cc
+                        caps[t, 0, 1] = cd
+                if not was_cut[t] and cc == caps[t, 0, 0] and cd == caps[t, 0, 1]:
+                    pe = out_e[1, t, 0]
+                    after = e + (seq[4] * pe if pe > 0 else pe / seq[5]) * seq[6]
+                    if not (after > seq[3] + seq[7] or after < seq[2] - seq[7]):
+                        e = after
+                        e_next[t] = e
+                        continue
+                    caps[t, 0, 0] = min(seq[1], max(seq[3] - e, 0.0) / (seq[4] * seq[6]))
+                    caps[t, 0, 1] = min(seq[1], max(e - seq[2], 0.0) * seq[5] / seq[6])
+                    a0 = 1
+                else:
+                    caps[t, 0, 0] = cc
+                    caps[t, 0, 1] = cd
+                n_later += 1
+            w = width[t]
+            n = n_b + w
+            # the step's train columns: all in order, or (fewer) those in service first
+            if w < n_full:
+                m = 0
+                for j in range(n_full):
+                    if track[t, j] == 0 or track[t, j] == 1:
+                        cols[m] = j
+                        m += 1
+                for j in range(n_full):
+                    if m >= w:
+                        break
+                    if not (track[t, j] == 0 or track[t, j] == 1):
+                        cols[m] = j
+                        m += 1
+            else:
+                for j in range(w):
+                    cols[j] = j
+            for q in range(w):
+                xc[q] = x[t, cols[q]]
+                tc[q] = track[t, cols[q]]
+                pc[q] = p[t, cols[q]]
+            xt = xc[:w]
+            trt = tc[:w]
+            pt = pc[:w]
+            vt = v[t, :n]
+            if lap > 0:
+                pass    # from its solution with the lap before's caps
+            elif src[t, 0] >= 0:
+                for k in range(n):
+                    vt[k] = 0.5 * (v[src[t, 0], k] + v[src[t, 1], k])
+            elif not warm[t]:
+                vt[:] = cold[:n]
+            if seq[0] > 0 and lap == 0:
+                e_out[t] = e
+                caps[t, 0, 0] = seq[1] if e < seq[3] - seq[7] else 0.0
+                caps[t, 0, 1] = seq[1] if e > seq[2] + seq[7] else 0.0
+            n_sec, n_idle = _setup(xt, trt, xb, order_b, n_b, r_track, c, st, sg, cnt,
+                                   g_l, g_r, g_dir, sec_a, sec_b, sec_g, idle)
+            geo[0], geo[1], geo[2] = n_sec, n_idle, rank0
+            for j in range(w):
+                tj = trt[j]
+                g_diag[j] = g_l[j] + g_r[j] if (tj == 0 or tj == 1) else g_stub
+                pj = pt[j]
+                v_star[j] = (0.5 * (u_max + math.sqrt(u_max**2 + 4.0 * max(-pj, 0.0) / c[CHOP]))
+                             if pj < 0 else np.inf)
+            wk = (i_dev[:n], di[:n], f[:n], dv[:n], prev[:n], dneg[:n], st, sg, cnt, g_l, g_r,
+                  g_dir, sec_a, sec_b, sec_g, idle, y, cp, rd, ru, rl, rr, order_b, geo)
+            ct = caps[t]
+            it = i_fin[:n]
+            args = (pt, ct, tol_v, max_iter, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop,
+                    e_ch, e_dis, e_droop, u_max, u_full, u_zero, c, g_diag, v_star, wk)
+            cut_now = a0 > 0
+            for attempt in range(a0, 2):
+                its, ok_t = _one_step(vt, warm[t] or attempt > 0 or lap > 0, clip, level[t],
+                                      ct, pt, cold[:n], n_b, u_max, c, args)
+                status[t] = OK if ok_t else FAILED
+                iterations[t] = its
+                losses[t] = _losses(vt, n_sec, sec_a, sec_b, sec_g, order_b, idle, n_idle, n_b,
+                                    g_stub)
+                _currents(vt, pt, ct, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop, e_ch,
+                          e_dis, e_droop, u_max, u_full, u_zero, g_diag, False, False, True, c,
+                          it, di)
+                if seq[0] == 0 or not ok_t:
+                    break
+                pe = -it[n_s] * vt[n_s]
+                after = e + (seq[4] * pe if pe > 0 else pe / seq[5]) * seq[6]
+                if attempt == 0 and (after > seq[3] + seq[7] or after < seq[2] - seq[7]):
+                    # overfilling (overdrawing): the step again, its powers cut to the room
+                    ct[0, 0] = min(seq[1], max(seq[3] - e, 0.0) / (seq[4] * seq[6]))
+                    ct[0, 1] = min(seq[1], max(e - seq[2], 0.0) * seq[5] / seq[6])
+                    cut_now = True
+                    continue
+                e = min(max(after, seq[2]), seq[3]) if attempt > 0 else after
+                break
+            was_cut[t] = cut_now
+            touched = touched or cut_now
+            e_next[t] = e
+            _step_results(t, vt, it, pt, cols, w, n_s, n_e, n_b, u0, r_s, r_loss, inv_eta,
+                          c[KINK], mask, trt, out_tr, out_s, out_e, out_b)
+    seq[10] = e
+    seq[11] = n_later
 
 
 @_jit
@@ -609,79 +774,105 @@ def _one_step(vt, warm, clip, levels, ct, pt, cold, n_b, u_max, c, args):
     return its, ok_t
 
 
-@_jit
-def soc_walk(e0, de_free, uses_c, uses_d, known, known_de, known_caps, p_max, e_min, e_max,
-             eta_c, eta_d, dt, slack, caps_out, kind_out, e_out, need_out):
-    """The state of charge of one ESS through a window from ``e0`` [J], as
-    network._solve_with_storage keeps it, from the steps' solutions with both sides open
-    (``de_free`` [J] the energy each stores, ``uses_c``, ``uses_d`` whether its charging
-    or discharging side passes current there) and the steps solved already with other
-    caps (``known``, their energy ``known_de`` [J] and caps ``known_caps`` [W]).
+@_inline
+def _ess_current(v, cc, cd, v_ch, v_dis, droop, kink):
+    """The ESS's current at voltage ``v`` [V] with charge and discharge caps cc, cd [W]
+    (network._device_currents: its two converters, :func:`_threshold`) [A]."""
+    return (_threshold(v, v_ch, droop, cc, -1.0, kink)[0]
+            + _threshold(v, v_dis, droop, cd, 1.0, kink)[0])
 
-    Each step's caps follow from the energy at its start: a side is open while there is
-    room (energy) beyond ``slack``; a step whose open solution uses a closed side needs a
-    solution with that side closed (kind 1), a step that would overfill or overdraw the
-    storage is solved again with both powers cut to the room left (kind 2: the energy
-    then lands on the bound, E = clip(E + dE)); the rest take the open solution (kind 0).
-    A step needing a solution not known (``need_out``) counts as storing nothing when
-    closed and as filling (emptying) to its bound when cut, which is what its solution
-    gives (a closed side passes no current; a capped converter passes its cap). Returns
-    the energy at the window's end [J]; fills the caps, kinds and energies at the start
-    of each step."""
-    n = len(de_free)
+
+@_jit
+def soc_walk(e0, known, known_de, known_ve, cut_caps, p_max, e_min, e_max, eta_c, eta_d,
+             dt, slack, v_ch, v_dis, droop, kink, tol_a, caps_out, kind_out, src_out, e_out,
+             need_out):
+    """The state of charge of one ESS through a window from ``e0`` [J], as
+    network._solve_with_storage keeps it, from the solutions of its steps known so far.
+
+    Each step's caps follow from the energy at its start: a side open (at ``p_max`` [W])
+    while there is room (energy) beyond ``slack`` [J]: pattern 2 (charging open) +
+    (discharging open). A step that would overfill or overdraw the storage is solved with
+    both powers cut to the room left (kind 4, caps ``cut_caps``; the energy then lands on
+    the bound, E = clip(E + dE)). ``known`` (T, 5): the solutions known by pattern (0-3)
+    and cut (4), each with the energy it stores ``known_de`` [J] and the ESS voltage
+    ``known_ve`` [V]. A pattern's solution is taken from another pattern's where the
+    ESS's current there is the same under both caps (within ``tol_a``, the solver's own
+    balance: that solution then solves this pattern's equations too; the open one
+    first). A step needing a solution not known (``need_out``) counts, when not cut, as
+    storing what a known solution of the step stores, limited to the sides open (nothing
+    when closed), and as filling (emptying) to its bound when cut, which is what its
+    solution gives (a capped converter passes its cap). Returns the energy at the
+    window's end [J]; fills the caps [W], kinds (pattern 0-3 or 4), the solution taken
+    (``src_out``: 0-4, -1 where needed) and the energies at the start of each step [J]."""
+    n = len(known)
     e = e0
     tol = 1e-9 * p_max
     for t in range(n):
         e_out[t] = e
         oc = e < e_max - slack
         od = e > e_min + slack
-        kind = 0
-        cc = p_max
-        cd = p_max
-        if (uses_c[t] and not oc) or (uses_d[t] and not od):
-            kind = 1
-            cc = p_max if oc else 0.0
-            cd = p_max if od else 0.0
-        need = False
-        if kind == 0:
-            de = de_free[t]
-        elif (known[t] and abs(known_caps[t, 0] - cc) <= tol
-              and abs(known_caps[t, 1] - cd) <= tol):
-            de = known_de[t]
+        pat = (2 if oc else 0) + (1 if od else 0)
+        cc = p_max if oc else 0.0
+        cd = p_max if od else 0.0
+        src = -1
+        if known[t, pat]:
+            src = pat
+        else:
+            for q in (3, 2, 1, 0):
+                if q != pat and known[t, q]:
+                    ve = known_ve[t, q]
+                    qc = p_max if q >= 2 else 0.0
+                    qd = p_max if q % 2 == 1 else 0.0
+                    if abs(_ess_current(ve, cc, cd, v_ch, v_dis, droop, kink)
+                           - _ess_current(ve, qc, qd, v_ch, v_dis, droop, kink)) <= tol_a:
+                        src = q
+                        break
+        if src >= 0:
+            de = known_de[t, src]
         else:
             de = 0.0
-            need = True
+            for q in (3, 2, 1, 0, 4):
+                if known[t, q]:
+                    de = known_de[t, q]
+                    break
+            if not oc:
+                de = min(de, 0.0)
+            if not od:
+                de = max(de, 0.0)
+        kind = pat
         after = e + de
         if after > e_max + slack or after < e_min - slack:
-            kind = 2
+            kind = 4
             cc = min(p_max, max(e_max - e, 0.0) / (eta_c * dt))
             cd = min(p_max, max(e - e_min, 0.0) * eta_d / dt)
-            if (known[t] and abs(known_caps[t, 0] - cc) <= tol
-                    and abs(known_caps[t, 1] - cd) <= tol):
-                de = known_de[t]
-                need = False
+            if (known[t, 4] and abs(cut_caps[t, 0] - cc) <= tol
+                    and abs(cut_caps[t, 1] - cd) <= tol):
+                de = known_de[t, 4]
+                src = 4
             else:
                 de = eta_c * cc * dt if de > 0 else -cd * dt / eta_d
-                need = True
+                src = -1
             e = min(max(e + de, e_min), e_max)
         else:
             e = after
         caps_out[t, 0] = cc
         caps_out[t, 1] = cd
         kind_out[t] = kind
-        need_out[t] = need
+        src_out[t] = src
+        need_out[t] = src < 0
     return e
 
 
 @_jit
-def periodic_start(de_free, uses_c, uses_d, known, known_de, known_caps, p_max, e_min,
-                   e_max, eta_c, eta_d, dt, slack, tol, passes):
+def periodic_start(known, known_de, known_ve, cut_caps, p_max, e_min, e_max, eta_c, eta_d,
+                   dt, slack, v_ch, v_dis, droop, kink, tol_a, tol, passes):
     """The start e0 [J] from which :func:`soc_walk` ends where it began, by bisection on
     F(e0) - e0 (F, the energy at the end, is continuous and rises with e0 at a slope of
     at most 1, so F(e0) - e0 falls: one root interval)."""
-    n = len(de_free)
+    n = len(known)
     caps = np.empty((n, 2))
     kind = np.empty(n, dtype=np.int64)
+    src = np.empty(n, dtype=np.int64)
     e_s = np.empty(n)
     need = np.empty(n, dtype=np.bool_)
     lo = e_min
@@ -689,8 +880,9 @@ def periodic_start(de_free, uses_c, uses_d, known, known_de, known_caps, p_max, 
     mid = 0.5 * (lo + hi)
     for _ in range(passes):
         mid = 0.5 * (lo + hi)
-        gain = soc_walk(mid, de_free, uses_c, uses_d, known, known_de, known_caps, p_max,
-                        e_min, e_max, eta_c, eta_d, dt, slack, caps, kind, e_s, need) - mid
+        gain = soc_walk(mid, known, known_de, known_ve, cut_caps, p_max, e_min, e_max,
+                        eta_c, eta_d, dt, slack, v_ch, v_dis, droop, kink, tol_a, caps, kind,
+                        src, e_s, need) - mid
         if abs(gain) <= tol:
             return mid
         if gain > 0:

@@ -49,6 +49,7 @@ from __future__ import annotations
 import math
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 
 import numpy as np
 
@@ -549,6 +550,9 @@ def solve(model: NetworkModel, km: np.ndarray, track: np.ndarray, p_demand_w: np
     on = np.isfinite(km)
     track = np.where(on, np.asarray(track, dtype=int) * np.ones_like(km, dtype=int),
                      IDLE_TRACK)
+    if model.ess is None and _use_kernel():
+        return _expand(_solve_plain_compiled(model, x, track, p, on, tol_v, max_iter, t_s),
+                       full, keep)
     if model.ess is None:
         parts = [_solve_compact(model, x[s:s + CHUNK_STEPS], track[s:s + CHUNK_STEPS],
                                 p[s:s + CHUNK_STEPS], on[s:s + CHUNK_STEPS], tol_v, max_iter,
@@ -597,6 +601,17 @@ def _solve_compact(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.
     starts of :func:`_two_pass`; with storage (``caps``), cold or from ``v0``."""
     n_steps, n_tr = x.shape
     width = int(on.sum(axis=1).max()) if n_tr else 0
+    if _use_kernel() and (v0 is None or width == n_tr):
+        # the kernel takes each step's trains in service itself (``width``)
+        steps = np.asarray(offset) if np.ndim(offset) else offset + np.arange(n_steps)
+        stacked = None if caps is None else np.broadcast_to(caps, (n_steps, *caps.shape))
+        warm_plan = (caps is None and v0 is None) or (plan and v0 is None)
+        return _solve_chunk_compiled(
+            model, x, track, p, tol_v, max_iter, steps, t_s, stacked,
+            None if v0 is None else np.where(np.isfinite(v0), v0,
+                                             0.98 * float(np.min(model.u0_v))),
+            False, plan=_warm_plan(n_steps) if warm_plan else None,
+            width=np.full(n_steps, width, dtype=np.int64))
 
     def run(x: np.ndarray, track: np.ndarray, p: np.ndarray,
             start: np.ndarray | None) -> NetworkResult:
@@ -629,6 +644,29 @@ def _solve_compact(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.
         fields[f] = full
     fields["v_train_v"] = np.where(on, fields["v_train_v"], np.nan)
     return NetworkResult(**fields)
+
+
+def _solve_plain_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
+                          p: np.ndarray, on: np.ndarray, tol_v: float, max_iter: int,
+                          t_s: np.ndarray | None) -> NetworkResult:
+    """Every step of a run without storage in one call of the kernel: the chunks of
+    ``CHUNK_STEPS`` of :func:`solve`, each with its own number of train nodes (the most
+    trains in service at once in it, :func:`_solve_compact`) and the warm starts of
+    :func:`_two_pass` within it (:func:`_warm_plan`), the same iteration step by step."""
+    n_steps, n_tr = x.shape
+    counts = on.sum(axis=1)
+    width = np.zeros(n_steps, dtype=np.int64)
+    orders, srcs = [], []
+    for s in range(0, n_steps, CHUNK_STEPS):
+        e = min(s + CHUNK_STEPS, n_steps)
+        width[s:e] = counts[s:e].max() if n_tr else 0
+        order, src = _warm_plan(e - s)
+        orders.append(order + s)
+        srcs.append(np.where(src >= 0, src + s, -1))
+    plan = ((np.concatenate(orders), np.concatenate(srcs)) if orders
+            else (np.zeros(0, dtype=np.int64), np.zeros((0, 2), dtype=np.int64)))
+    return _solve_chunk_compiled(model, x, track, p, tol_v, max_iter, 0, t_s, None, None,
+                                 False, plan=plan, width=width)
 
 
 def _two_pass(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
@@ -705,27 +743,9 @@ class StepCache:
         self._steps: dict[tuple[int, bytes], NetworkResult] = {}
         self.solved_steps = 0     # steps the solver was asked for (statistics)
         self.borrowed_steps = 0   # steps taken from another pattern's solution
-        # one ESS (network._solve_storage_one): every step with both sides open, and the
-        # steps solved with other caps (their caps, stored energy and fields)
-        self._open: dict[str, np.ndarray] | None = None
+        # one ESS (network._solve_storage_one): the steps' solutions by caps pattern
+        # (their stored energy, ESS voltage, cut caps and the batches that solved them)
         self.known: dict | None = None
-
-    def open_solution(self, model: NetworkModel, x: np.ndarray, track: np.ndarray,
-                      p: np.ndarray, tol_v: float, max_iter: int, t_s: np.ndarray | None
-                      ) -> dict[str, np.ndarray]:
-        """Every step of the window with every ESS side open at its rating, solved once
-        in one batch (the warm starts of the network without storage)."""
-        if self._open is None:
-            caps = np.stack([model.ess.p_max_w, model.ess.p_max_w], axis=-1)
-            on = track != IDLE_TRACK
-            parts = [_solve_compact(model, x[s:s + CHUNK_STEPS], track[s:s + CHUNK_STEPS],
-                                    p[s:s + CHUNK_STEPS], on[s:s + CHUNK_STEPS], tol_v,
-                                    max_iter, s, t_s, caps, plan=True)
-                     for s in range(0, len(x), CHUNK_STEPS)]
-            res = _join(parts)
-            self.solved_steps += len(x)
-            self._open = {f: getattr(res, f) for f in NetworkResult.__dataclass_fields__}
-        return self._open
 
     def stack(self, model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
               tol_v: float, max_iter: int, t_s: np.ndarray | None, k: int, end: int,
@@ -878,79 +898,126 @@ def _solve_with_storage(model: NetworkModel, x: np.ndarray, track: np.ndarray,
 
 
 STORAGE_ROUNDS = 20   # rounds of solving the steps a state-of-charge walk asks for
+STORAGE_LAPS = 6      # laps round a periodic window solved step by step (_solve_storage_one)
 
 
 def _solve_storage_one(model: NetworkModel, x: np.ndarray, track: np.ndarray,
                        p: np.ndarray, dt_s: float, tol_v: float, max_iter: int,
                        t_s: np.ndarray | None, e0_j: np.ndarray | None, cache: StepCache,
                        periodic: bool) -> NetworkResult | None:
-    """A window with one ESS, as :func:`_solve_with_storage` keeps it, from far fewer
-    solves: every step is solved once with both sides of the ESS open (in one batch, as
-    the network without storage); the state of charge is then walked through the window
-    (:func:`essize._netkernel.soc_walk`), and only the steps where the walk finds a side
-    closed that the open solution uses, or the storage overfilling (overdrawing), are
-    solved with their own caps, the walk repeated with their energies until it asks for
-    no new step. A step's solution depends on the caps only, not on the stored energy
+    """A window with one ESS, as :func:`_solve_with_storage` keeps it, from few solves:
+    the window is first solved step by step from ``e0_j`` (:func:`_solve_storage_seq`,
+    one compiled call, each step once with the caps its stored energy gives; periodic:
+    up to ``STORAGE_LAPS`` laps round the window, each from where the one before ended,
+    a step solved again only where its caps differ from the lap before's and its ESS
+    current with them too, a lap that touched neither bound followed by one started
+    past the room to the bound it drifts to; done where a lap ends where it began, to
+    1e-9 of the capacity). Those solutions are kept by caps pattern (each side open or
+    closed, or cut to the room left) in ``cache``. The state of charge is then walked
+    through the window
+    (:func:`essize._netkernel.soc_walk`), and only the steps where the walk meets caps
+    whose solution is not known (nor equal to a known one: the same ESS current under
+    both caps) are solved, the walk repeated with their energies until it asks for no
+    new step. A step's solution depends on the caps only, not on the stored energy
     (:class:`StepCache`), so this is the same run. ``periodic``: start from the energy e0
     the window ends with (bisection on the walk, whose end rises with e0 at a slope of at
     most 1, :func:`essize._netkernel.periodic_start`), exact where the walk is: the
     storage's own solutions of every step it needs are solved (and the result checked by
     :func:`simulate_fleet`). None where the walk does not settle (then the general path)."""
     ess = model.ess
-    open_ = cache.open_solution(model, x, track, p, tol_v, max_iter, t_s)
-    on = track != IDLE_TRACK
-    pf = open_["p_ess_w"][:, 0]
-    de_free = np.where(pf > 0, ess.eta_c[0] * pf, pf / ess.eta_d[0]) * dt_s
-    ve = open_["v_ess_v"]
-    i_c = _threshold_device(ve, ess.v_ch, ess.droop_ohm, ess.p_max_w, -1.0)[0][:, 0]
-    i_d = _threshold_device(ve, ess.v_dis, ess.droop_ohm, ess.p_max_w, 1.0)[0][:, 0]
-    uses_c, uses_d = np.abs(i_c) > TOL_A, np.abs(i_d) > TOL_A
     n = len(x)
-    scal = (float(ess.p_max_w[0]), float(ess.e_min_j[0]), float(ess.e_max_j[0]),
-            float(ess.eta_c[0]), float(ess.eta_d[0]), float(dt_s),
-            float(1e-9 * ess.e_max_j[0]))
+    p_max = float(ess.p_max_w[0])
+    scal = (p_max, float(ess.e_min_j[0]), float(ess.e_max_j[0]), float(ess.eta_c[0]),
+            float(ess.eta_d[0]), float(dt_s), float(1e-9 * ess.e_max_j[0]),
+            float(ess.v_ch[0]), float(ess.v_dis[0]), float(ess.droop_ohm[0]), KINK_V, TOL_A)
+    e0 = float(ess.e0_j[0] if e0_j is None else np.asarray(e0_j, dtype=float).reshape(-1)[0])
+    on = track != IDLE_TRACK
     known = cache.known
     if known is None:
-        known = cache.known = {"mask": np.zeros(n, dtype=bool), "de": np.zeros(n),
-                               "caps": np.zeros((n, 2)), "fields": {}}
+        # by pattern 2 (charging open) + (discharging open), and 4 (cut to the room left)
+        known = cache.known = {"mask": np.zeros((n, 5), dtype=bool), "de": np.zeros((n, 5)),
+                               "ve": np.zeros((n, 5)), "cut": np.zeros((n, 2)), "batches": []}
+        # periodic: twice round the window, the second lap from where the first ended
+        # (only the steps whose caps differ solved again): where the storage forgets its
+        # start (it fills or empties), the second lap ends where it began
+        info = np.zeros(2)
+        res, caps = _solve_storage_seq(model, x, track, p, dt_s, tol_v, max_iter, t_s,
+                                       np.array([e0]), caps_out=True,
+                                       laps=STORAGE_LAPS if periodic else 1,
+                                       info=info)
+        cache.solved_steps += n + int(info[1])
+        e = res.e_ess_j[:, 0]
+        if periodic and abs(info[0] - e[0]) <= 1e-3 * PERIODIC_TOL * scal[2]:
+            cache.known = None     # a later pass (another start) solves the window again
+            return res
+        slack = scal[6]
+        pat_c = np.where(e < scal[2] - slack, p_max, 0.0)
+        pat_d = np.where(e > scal[1] + slack, p_max, 0.0)
+        cut = (caps[:, 0] != pat_c) | (caps[:, 1] != pat_d)
+        slot = np.where(cut, 4, 2 * (pat_c > 0) + (pat_d > 0))
+        _keep_solutions(known, ess, dt_s, np.arange(n), slot, caps, res)
     caps = np.empty((n, 2))
     kind = np.empty(n, dtype=np.int64)
+    src = np.empty(n, dtype=np.int64)
     e_s = np.empty(n)
     need = np.empty(n, dtype=bool)
-    e0 = float(ess.e0_j[0] if e0_j is None else np.asarray(e0_j, dtype=float).reshape(-1)[0])
+    args = (known["mask"], known["de"], known["ve"], known["cut"], *scal)
     for _ in range(STORAGE_ROUNDS):
         if periodic:
-            e0 = float(_netkernel.periodic_start(
-                de_free, uses_c, uses_d, known["mask"], known["de"], known["caps"], *scal,
-                1e-3 * PERIODIC_TOL * scal[2], 200))
-        _netkernel.soc_walk(e0, de_free, uses_c, uses_d, known["mask"], known["de"],
-                            known["caps"], *scal, caps, kind, e_s, need)
+            e0 = float(_netkernel.periodic_start(*args, 1e-3 * PERIODIC_TOL * scal[2], 200))
+        _netkernel.soc_walk(e0, *args, caps, kind, src, e_s, need)
         rows = np.flatnonzero(need)
         if not len(rows):
             break
-        v0 = _view_nodes(open_, rows)
+        # from a solution of the step known already (the Newton iteration then local)
+        v0 = _known_nodes(known, rows)
         v0 = np.where(np.isfinite(v0), v0, 0.98 * float(np.min(model.u0_v)))
         solved = _masked(_solve_chunk(model, x[rows], track[rows], p[rows], tol_v, max_iter,
                                       rows, t_s, caps[rows][:, None, :], v0=v0), on[rows])
         cache.solved_steps += len(rows)
-        pe = solved.p_ess_w[:, 0]
-        known["de"][rows] = np.where(pe > 0, ess.eta_c[0] * pe, pe / ess.eta_d[0]) * dt_s
-        known["caps"][rows] = caps[rows]
-        known["mask"][rows] = True
-        for f in NetworkResult.__dataclass_fields__:
-            a = getattr(solved, f)
-            store = known["fields"].setdefault(f, np.zeros((n, *a.shape[1:]), dtype=a.dtype))
-            store[rows] = a
+        _keep_solutions(known, ess, dt_s, rows, kind[rows], caps[rows], solved)
     else:
         return None
-    out = {f: a.copy() for f, a in open_.items()}
-    moved = kind != 0
-    for f, a in out.items():
-        if moved.any():
-            a[moved] = known["fields"][f][moved]
-    cache.borrowed_steps += int((~moved).sum())
+    # every step's result from the batch that solved the slot it takes (the last, for a cut)
+    batches = known["batches"]
+    out = {f: getattr(batches[0][2], f).copy() for f in NetworkResult.__dataclass_fields__}
+    for rows, slot, res in batches[1:]:
+        take = src[rows] == slot
+        if take.any():
+            for f, a in out.items():
+                a[rows[take]] = getattr(res, f)[take]
+    cache.borrowed_steps += int((src != kind).sum())
     out["e_ess_j"] = e_s[:, None].copy()
     return NetworkResult(**out)
+
+
+def _known_nodes(known: dict, rows: np.ndarray) -> np.ndarray:
+    """Node voltages (rows, nodes) [V] of a solution known at each of the steps ``rows``
+    (the last batch's that solved the step)."""
+    v0 = np.full((len(rows), known["batches"][0][2].v_nodes.shape[1]), np.nan)
+    where = np.full(known["mask"].shape[0], -1)
+    where[rows] = np.arange(len(rows))
+    for b_rows, _slot, res in known["batches"]:
+        at = where[b_rows]
+        hit = at >= 0
+        if hit.any():
+            v0[at[hit]] = res.v_nodes[hit]
+    return v0
+
+
+def _keep_solutions(known: dict, ess: EssModel, dt_s: float, rows: np.ndarray,
+                    slot: np.ndarray, caps: np.ndarray, res: NetworkResult) -> None:
+    """Keep the solutions ``res`` of steps ``rows`` in their slots of ``known`` (caps
+    pattern 0-3, or 4 cut with ``caps`` [W]): the energy each stores in a step
+    (eta_c P dt charging, P dt / eta_d discharging, P > 0 charging) [J], the ESS voltage
+    [V] and the batch itself (its fields, taken at the end)."""
+    pe = res.p_ess_w[:, 0]
+    known["de"][rows, slot] = np.where(pe > 0, ess.eta_c[0] * pe, pe / ess.eta_d[0]) * dt_s
+    known["ve"][rows, slot] = res.v_ess_v[:, 0]
+    known["mask"][rows, slot] = True
+    cut = slot == 4
+    known["cut"][rows[cut]] = caps[cut]
+    known["batches"].append((rows, slot, res))
 
 
 def _view_nodes(fields: dict[str, np.ndarray], rows: np.ndarray) -> np.ndarray:
@@ -1121,7 +1188,11 @@ class _KnownLosses:
 
 
 def _kernel_model(model: NetworkModel) -> tuple:
-    """The model's arrays and constants as the kernel takes them (essize._netkernel)."""
+    """The model's arrays and constants as the kernel takes them (essize._netkernel),
+    computed once per model (kept on it: a frozen model's arrays are not changed)."""
+    known = model.__dict__.get("_kernel_args")
+    if known is not None:
+        return known
     bond_x = model.bond_x_m
     order_b = np.argsort(bond_x, kind="stable")
     ess = model.ess
@@ -1132,15 +1203,18 @@ def _kernel_model(model: NetworkModel) -> tuple:
     consts = np.array([KINK_V, REGULARISE_S, LOCAL_V, TOL_A, CHOPPER_S, MAX_STEP_V,
                        MIN_SPACING_M, 1.0 / (model.r_track_ohm_per_m * MIN_SPACING_M)])
     def f(a: np.ndarray, dtype: type = float) -> np.ndarray:
-        return np.require(a, dtype, ["C", "W"])
+        return np.require(np.array(a, dtype=dtype), dtype, ["C", "W"])
 
-    return (f(bond_x[order_b], dtype=float), f(order_b, dtype=np.int64),
+    args = (f(bond_x[order_b], dtype=float), f(order_b, dtype=np.int64),
             int(np.flatnonzero(order_b == 0)[0]), len(model.x_m), model.n_ess,
             f(model.u0_v, dtype=float), f(model.r_ohm, dtype=float),
             f(model.inv_on_v, dtype=float), f(model.inv_max_w, dtype=float),
             f(model.inv_droop_ohm, dtype=float), f(e_ch), f(e_dis), f(e_droop),
             float(model.r_track_ohm_per_m), float(model.u_regen_max_v),
-            float(model.u_full_v), float(model.u_zero_v), consts)
+            float(model.u_full_v), float(model.u_zero_v), consts,
+            f(model.r_loss_ohm, dtype=float), f(model.inv_eta, dtype=float))
+    object.__setattr__(model, "_kernel_args", args)
+    return args
 
 
 def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
@@ -1148,99 +1222,130 @@ def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
                           t_s: np.ndarray | None, caps: np.ndarray | None,
                           v0: np.ndarray | None, clip: bool,
                           plan: tuple[np.ndarray, np.ndarray] | None = None,
-                          seq: tuple | None = None) -> NetworkResult:
+                          seq: tuple | None = None, width: np.ndarray | None = None,
+                          lev: np.ndarray | None = None) -> NetworkResult:
     """:func:`_solve_chunk` by the compiled per-step kernel (:mod:`essize._netkernel`):
     the same iteration step by step, the same results to rounding. ``plan``: the order
     of the steps and each one's two source steps whose mean it starts from (-1: cold),
     the warm starts of :func:`_two_pass` in one call (``v0`` then unused). ``seq``: one
-    ESS followed step by step (:func:`_solve_storage_seq`), as (dt_s, e0_j)."""
+    ESS followed step by step (:func:`_solve_storage_seq`), as (dt_s, e0_j, laps, info):
+    ``laps`` 2, the window again from where it ended (only the steps whose caps differ
+    solved again), ``info`` (2,) None or filled with the energy at the end [J] and the
+    number of steps solved again. ``width``:
+    each step's number of train nodes, its trains in service first (:func:`_solve_compact`;
+    the results in the trains' own columns, NaN voltage out of service; ``v0`` then in
+    that order); default every train, in column order. ``lev``: the floating levels of
+    the steps (T, 4) [V] if known (:func:`_floating`)."""
     n_steps, n_tr = x.shape
-    n = model.n_bond + n_tr
-    lev = np.full((n_steps, 4), np.nan)      # by caps pattern (the kernel's solve_steps)
-    if seq is None:
-        floats, level = _floating(model, p, caps)
-        lev[floats] = level[:, None]
-    else:
-        p_max = model.ess.p_max_w
-        for k, pattern in enumerate(((0.0, 0.0), (0.0, 1.0), (1.0, 0.0), (1.0, 1.0))):
-            c_k = np.broadcast_to(np.stack([p_max * pattern[0], p_max * pattern[1]], axis=-1),
-                                  (n_steps, model.n_ess, 2))
-            floats, level = _floating(model, p, c_k)
-            lev[floats, k] = level
+    n_b = model.n_bond
+    n_e = model.n_ess
+    xb, order_b, rank0, n_s, n_e, *rest, consts, r_loss, inv_eta = _kernel_model(model)
+    if lev is None:
+        lev = np.full((n_steps, 4), np.nan)      # by caps pattern (the kernel's solve_steps)
+        if seq is None:
+            floats, level = _floating(model, p, caps)
+            lev[floats] = level[:, None]
+        else:
+            p_max = model.ess.p_max_w
+            patterns = [np.stack([p_max * a, p_max * b], axis=-1)
+                        for a, b in ((0.0, 0.0), (0.0, 1.0), (1.0, 0.0), (1.0, 1.0))]
+            for k, (floats, level) in enumerate(_floating_each(model, p, patterns)):
+                lev[floats, k] = level
+    mask = width is not None
+    if width is None:
+        width = np.full(n_steps, n_tr, dtype=np.int64)
+    n = n_b + (int(width.max()) if n_steps else 0)
     if plan is not None:
         order, src = plan
-        v = _start(model, n_steps, n)
+        v = np.empty((n_steps, n))
         warm = src[:, 0] >= 0
     else:
         order, src = np.arange(n_steps), np.full((n_steps, 2), -1, dtype=np.int64)
-        v = (_start(model, n_steps, n) if v0 is None
+        v = (np.empty((n_steps, n)) if v0 is None
              else np.array(v0, dtype=float, order="C", copy=True))
         warm = np.full(n_steps, v0 is not None)
-    n_e = model.n_ess
     if caps is None:
         caps_k = np.zeros((n_steps, n_e, 2))
         if n_e:
             caps_k[:] = model.ess.p_max_w[None, :, None]
+    elif seq is not None:   # the caller's array: each step's caps written there
+        caps_k = caps
     else:
         caps_k = np.array(np.broadcast_to(caps, (n_steps, n_e, 2)), dtype=float, order="C")
     iterations = np.zeros(n_steps, dtype=np.int64)
     status = np.zeros(n_steps, dtype=np.int64)
-    losses = np.zeros(n_steps)
-    i_dev = np.empty((n_steps, n))
-    xb, order_b, rank0, n_s, n_e, *rest, consts = _kernel_model(model)
+    losses = np.empty(n_steps)
     e_out = np.zeros(n_steps)
-    seq_k = np.zeros(9)
+    seq_k = np.zeros(13)
     if seq is not None:
-        ess, (dt_s, e0) = model.ess, seq
-        seq_k[:] = (1.0, ess.p_max_w[0], ess.e_min_j[0], ess.e_max_j[0], ess.eta_c[0],
-                    ess.eta_d[0], dt_s, 1e-9 * ess.e_max_j[0], e0)
+        ess, (dt_s, e0, laps, info) = model.ess, seq
+        seq_k[:10] = (1.0, ess.p_max_w[0], ess.e_min_j[0], ess.e_max_j[0], ess.eta_c[0],
+                      ess.eta_d[0], dt_s, 1e-9 * ess.e_max_j[0], e0, laps)
+        seq_k[12] = 1e-3 * PERIODIC_TOL * ess.e_max_j[0]   # a lap that ends where it began
         # every step cold, as the stacked solver's stacks: a start from the step before
         # can land a step whose solution is not unique (a chopper at its limit) elsewhere
         src = np.full((n_steps, 2), -1, dtype=np.int64)
         warm = np.zeros(n_steps, dtype=bool)
     cold = _start(model, 1, n)[0]
+    out_tr = np.empty((4, n_steps, n_tr))
+    out_s = np.empty((4, n_steps, n_s))
+    out_e = np.empty((2, n_steps, n_e))
+    out_b = np.empty((n_steps, n_b - n_s - n_e))
     # writeable C arrays throughout: numba compiles a variant per layout and read-only flag
+    p = np.require(p, float, ["C", "W"])
     _netkernel.solve_steps(np.require(x, float, ["C", "W"]),
-                           np.require(track, np.int64, ["C", "W"]),
-                           np.require(p, float, ["C", "W"]), v, order, src, warm, lev,
-                           caps_k, bool(clip), cold, xb, order_b, rank0, n_s, n_e, *rest,
-                           consts, float(tol_v), int(max_iter), iterations, status, losses,
-                           i_dev, seq_k, e_out)
+                           np.require(track, np.int64, ["C", "W"]), p,
+                           np.require(width, np.int64, ["C", "W"]), v,
+                           np.require(order, np.int64, ["C", "W"]),
+                           np.require(src, np.int64, ["C", "W"]),
+                           np.require(warm, np.bool_, ["C", "W"]), lev, caps_k, bool(clip),
+                           cold, xb, order_b, rank0, n_s, n_e, *rest, consts, float(tol_v),
+                           int(max_iter), iterations, status, losses, seq_k, e_out, r_loss,
+                           inv_eta, mask, out_tr, out_s, out_e, out_b)
     failed = np.flatnonzero(status != 0)
     if len(failed):
         rank = np.empty(n_steps, dtype=int)
         rank[order] = np.arange(n_steps)
         row = int(failed[np.argmin(rank[failed])])     # the first one solved
         _not_converged(offset, row, t_s, max_iter)
-    res = _results(model, _KnownLosses(losses), v, p, iterations.astype(int), caps_k, i_dev)
-    if seq is not None:
-        res = _with_stored(res, e_out[:, None])
-    return res
+    if seq is not None and info is not None:
+        info[:] = seq_k[10:12]      # the energy at the end [J], the steps solved again
+    e_ess = e_out[:, None] if seq is not None else np.zeros((n_steps, n_e))
+    return NetworkResult(out_tr[0], out_s[0], out_s[1], out_s[2], p, out_tr[1], out_tr[2],
+                         out_tr[3], losses, iterations, out_e[0], out_e[1], e_ess, out_b,
+                         out_s[3])
 
 
 def _solve_storage_seq(model: NetworkModel, x: np.ndarray, track: np.ndarray, p: np.ndarray,
                        dt_s: float, tol_v: float, max_iter: int, t_s: np.ndarray | None,
-                       e0_j: np.ndarray | None) -> NetworkResult:
+                       e0_j: np.ndarray | None, caps_out: bool = False, laps: int = 1,
+                       info: np.ndarray | None = None
+                       ) -> NetworkResult | tuple[NetworkResult, np.ndarray]:
     """A run with one ESS followed step by step in one compiled call: each step solved
     once with the caps its stored energy gives (a side open while there is room), from a
     cold start, and a step that would overfill (overdraw) solved again, from there, with
     its powers cut to the room left: the rule of :func:`_solve_with_storage`, one step at
     a time (a day-mode run, or a window solved once; a periodic window's cyclic start is
-    found by :func:`_solve_storage_one`, whose cache its passes share)."""
+    found by :func:`_solve_storage_one`, whose cache its passes share). ``laps``, ``info``:
+    see :func:`_solve_chunk_compiled`; ``caps_out``: the caps of each step (T, 2) [W] too."""
     e0 = float(model.ess.e0_j[0] if e0_j is None
                else np.asarray(e0_j, dtype=float).reshape(-1)[0])
     caps = np.zeros((len(x), 1, 2))
     on = track != IDLE_TRACK
     res = _solve_chunk_compiled(model, x, track, p, tol_v, max_iter, 0, t_s, caps, None,
-                                False, seq=(float(dt_s), e0))
-    return _masked(res, on)
+                                False, seq=(float(dt_s), e0, laps, info))
+    return (_masked(res, on), caps[:, 0]) if caps_out else _masked(res, on)
 
 
+@lru_cache(maxsize=16)
 def _warm_plan(n_steps: int) -> tuple[np.ndarray, np.ndarray]:
     """The order in which :func:`_two_pass` solves a stack's steps and the two steps
-    whose mean each starts from (-1, -1: cold), for the kernel to follow in one call."""
+    whose mean each starts from (-1, -1: cold), for the kernel to follow in one call
+    (kept per length, read-only)."""
     if n_steps < WARM_START_MIN_STEPS:
-        return np.arange(n_steps), np.full((n_steps, 2), -1, dtype=np.int64)
+        order, src = np.arange(n_steps), np.full((n_steps, 2), -1, dtype=np.int64)
+        order.flags.writeable = src.flags.writeable = False
+        return order, src
     even = np.arange(0, n_steps, 2)
     order_e, src_e = _warm_plan(len(even))
     odd = np.arange(1, n_steps, 2)
@@ -1249,7 +1354,40 @@ def _warm_plan(n_steps: int) -> tuple[np.ndarray, np.ndarray]:
     src[even] = np.where(src_e >= 0, even[np.maximum(src_e, 0)], -1)
     src[odd, 0] = even[:len(odd)]
     src[odd, 1] = even[nxt]
-    return np.concatenate([even[order_e], odd]), src
+    order = np.concatenate([even[order_e], odd])
+    order.flags.writeable = src.flags.writeable = False
+    return order, src
+
+
+def _floating_each(model: NetworkModel, p: np.ndarray, patterns: list[np.ndarray]
+                   ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """:func:`_floating` for each of several caps (ESS, 2) [W] the same at every step,
+    the steps where no train draws and their levels found once."""
+    idle, level, trial = _float_trial(model, p)
+    out = []
+    for caps in patterns:
+        if not len(idle):
+            out.append((idle, level))
+            continue
+        i_q, _ = _device_currents(model, trial, p[idle], model.n_bond, None,
+                                  np.broadcast_to(caps, (len(idle), *caps.shape)))
+        ok = np.all(np.abs(i_q) <= TOL_A, axis=1)
+        out.append((idle[ok], level[ok]))
+    return out
+
+
+def _float_trial(model: NetworkModel, p: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The steps where no train draws, the level each would float at [V] and every node
+    at that level (:func:`_floating`)."""
+    idle = np.flatnonzero(np.all(p <= TOL_A * float(np.max(model.u0_v)), axis=1))
+    floor = float(np.max(model.u0_v)) + KINK_V
+    braking = p[idle] < 0.0
+    held = np.where(braking, chopper_voltage(model.u_regen_max_v, np.maximum(-p[idle], 0.0)),
+                    0.0).max(axis=1, initial=0.0)
+    level = np.maximum(floor, held * (1.0 + 1e-12))
+    trial = np.broadcast_to(level[:, None], (len(idle), model.n_bond + p.shape[1]))
+    return idle, level, trial
 
 
 def _floating(model: NetworkModel, p: np.ndarray, caps: np.ndarray | None
