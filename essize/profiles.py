@@ -46,7 +46,7 @@ from essize.network import (
 )
 from essize.progress import ProgressLike, as_progress
 from essize.timetable import Fleet, TimetableResult, run_fleet, timetable
-from essize.workers import map_runs
+from essize.workers import RUN_POOL_MIN_WORK, map_runs
 
 
 @dataclass(frozen=True)
@@ -401,7 +401,8 @@ def _profile_scenario(study: Study, fleets: dict[str, Fleet], sites: pd.DataFram
                       ) -> tuple[pd.DataFrame, pd.DataFrame, dict[str, NetworkRun]]:
     """One scenario's profiles, period rows and network runs."""
     model = NetworkModel.from_study(study)
-    done = map_runs(simulate_fleet, [(model, fleet) for fleet in fleets.values()])
+    done = map_runs(simulate_fleet, [(model, fleet) for fleet in fleets.values()],
+                    min_work=RUN_POOL_MIN_WORK)
     runs = dict(zip(fleets, done, strict=True))
     attributed = {name: attribute(run, sites) for name, run in runs.items()}  # once per run
     period_rows, frames = [], []

@@ -10,6 +10,14 @@ notebook's kernel with background threads) runs them in-process; so does a proce
 whose main module a spawned child would run again (``spawn`` is not used). Inside a Dask
 worker the sweep already uses the cores. ``ESSIZE_WORKERS`` sets the pool's size
 (default: the cores this process may use; 1: no pool).
+
+The pool pays only for enough work: a caller gives the least total work worth it
+(``min_work``, in the units of :func:`_size`), and less runs in-process (the example's
+profile, 15 steady-state windows of about 4,200 train-steps each, simulates in about 0.3 s
+in one process, while each worker forked before the compiled network kernel was loaded
+spent 1.5-2 s loading it). When the pool is first made, the largest job runs here first:
+whatever the jobs share and load on first use (the kernel's machine code) is then loaded
+before the fork, and the workers inherit it.
 """
 
 from __future__ import annotations
@@ -46,23 +54,40 @@ def workers() -> int:
         os.cpu_count() or 1)
 
 
-def map_runs(fn: Callable[..., Any], items: Sequence[tuple]) -> list[Any]:
-    """``[fn(*item) for item in items]``, on the pool when there is more than one item
-    and more than one worker; results in order, a worker's exception raised here."""
+# the least work (train-steps of the runs' fleets, :func:`_size`) worth the pool for
+# network runs: about 0.5 s of the compiled kernel's work in one process
+RUN_POOL_MIN_WORK = 300_000
+
+
+def map_runs(fn: Callable[..., Any], items: Sequence[tuple], min_work: int = 0
+             ) -> list[Any]:
+    """``[fn(*item) for item in items]``, on the pool when there is more than one item,
+    more than one worker and at least ``min_work`` of work in all (:func:`_size`);
+    results in order, a worker's exception raised here."""
     global _POOL, _POOL_SIZE
     n = min(workers(), len(items))
-    if n <= 1 or _foreign_threads() or "fork" not in multiprocessing.get_all_start_methods():
+    if (n <= 1 or (min_work > 0 and sum(_size(item) for item in items) < min_work)
+            or _foreign_threads() or "fork" not in multiprocessing.get_all_start_methods()):
         return [fn(*item) for item in items]
+    # the longest first, so that the last ones to finish are short
+    order = sorted(range(len(items)), key=lambda i: -_size(items[i]))
+    done: dict[int, Any] = {}
     if _POOL is None or n > _POOL_SIZE:
         if _POOL is not None:
             _POOL.shutdown(wait=False, cancel_futures=True)
+            _POOL = None
+        # the largest job here, before the fork: what it loads, the workers inherit
+        first = order.pop(0)
+        done[first] = fn(*items[first])
+        if _foreign_threads():          # the job started a thread: no fork now
+            done.update({i: fn(*items[i]) for i in order})
+            return [done[i] for i in range(len(items))]
         _POOL = concurrent.futures.ProcessPoolExecutor(
             max_workers=n, mp_context=multiprocessing.get_context("fork"))
         _POOL_SIZE = n
-    # the longest first, so that the last ones to finish are short
-    order = sorted(range(len(items)), key=lambda i: -_size(items[i]))
     futures = {i: _POOL.submit(fn, *items[i]) for i in order}
-    return [futures[i].result() for i in range(len(items))]
+    done.update({i: f.result() for i, f in futures.items()})
+    return [done[i] for i in range(len(items))]
 
 
 def _foreign_threads() -> int:

@@ -89,7 +89,7 @@ from essize.profiles import ProfileResult, timetable_cached
 from essize.progress import NO_PROGRESS, as_progress
 from essize.sizing.joint import MeterWindow, meter_window, solve_joint
 from essize.timetable import run_fleet
-from essize.workers import map_runs
+from essize.workers import RUN_POOL_MIN_WORK, map_runs
 
 PROBE_ENERGY_KWH = 1e5     # an unlimited probe's storage (probe_study without energies) [kWh]
 MIN_PROBE_KW = 200.0       # the least probe power at a site [kW]
@@ -175,7 +175,8 @@ def simulate_runs(study: Study, cyclic: bool = True) -> dict[str, NetworkRun]:
                                                                        cyclic=False))
         jobs += [(f"{sc.name}/{name}" if several else name, model, fleet)
                  for name, fleet in fleets.items()]
-    done = map_runs(simulate_fleet, [(model, fleet) for _, model, fleet in jobs])
+    done = map_runs(simulate_fleet, [(model, fleet) for _, model, fleet in jobs],
+                    min_work=RUN_POOL_MIN_WORK)
     return {key: run for (key, _, _), run in zip(jobs, done, strict=True)}
 
 
