@@ -260,12 +260,14 @@ def _print_json(obj: object) -> None:
     sys.stdout.write(json.dumps(obj, indent=2, allow_nan=False) + "\n")
 
 
-def _emit(payload: dict, tables: Callable[[], list], written: list[Path],
-          out_dir: Path | None, as_json: bool) -> None:
+def _emit(payload: dict | Callable[[], dict], tables: Callable[[], list],
+          written: list[Path], out_dir: Path | None, as_json: bool) -> None:
     """Print a command's result: one JSON object (with the files written), or its tables
-    and a line saying what was written."""
+    and a line saying what was written. ``payload``: the JSON object, or what makes it
+    (called only for ``--json``: the tables do not need it)."""
     if as_json:
-        _print_json({**payload, "written": [str(p) for p in written]})
+        obj = payload() if callable(payload) else payload
+        _print_json({**obj, "written": [str(p) for p in written]})
         return
     for table in tables():
         out.print(table)
@@ -325,7 +327,7 @@ def timetable_cli(
             raise ConfigError([Problem("--period", period, "one of " + ", ".join(names))])
         result = timetable(s)
         written = write_timetable_outputs(result, out_dir) if out_dir is not None else []
-        _emit(result.to_dict(), lambda: timetable_tables(result, period or names[0]),
+        _emit(result.to_dict, lambda: timetable_tables(result, period or names[0]),
               written, out_dir, as_json)
 
 
@@ -352,7 +354,7 @@ def profile_cli(
             if out_dir is not None:
                 bar.stage("writing the outputs")
             written = write_profile_outputs(result, out_dir) if out_dir is not None else []
-        _emit(result.to_dict(), lambda: profile_tables(result), written, out_dir, as_json)
+        _emit(result.to_dict, lambda: profile_tables(result), written, out_dir, as_json)
 
 
 @command("size")
@@ -380,7 +382,7 @@ def size_cli(
             if out_dir is not None:
                 bar.stage("writing the outputs")
             written = write_sizing_outputs(result, out_dir) if out_dir is not None else []
-        _emit(result.to_dict(), lambda: sizing_tables(result), written, out_dir, as_json)
+        _emit(result.to_dict, lambda: sizing_tables(result), written, out_dir, as_json)
 
 
 @command("evaluate")
@@ -412,7 +414,7 @@ def evaluate_cli(
         with progress_for(as_json) as bar:
             ev = evaluate(s, p, progress=bar)
         written = write_evaluation(ev, out_dir) if out_dir is not None else []
-        _emit(ev.to_dict(), lambda: [evaluation_table(ev, p.name or plan.stem)], written,
+        _emit(ev.to_dict, lambda: [evaluation_table(ev, p.name or plan.stem)], written,
               out_dir, as_json)
 
 
@@ -707,7 +709,7 @@ def paper_cli(
         _check_outputs(("--out", out_dir, True))
         rep = reproduce(_load(None, overrides))
         written = write_outputs(rep, out_dir) if out_dir is not None else []
-        _emit(rep.to_dict(), lambda: paper_tables(rep), written, out_dir, as_json)
+        _emit(rep.to_dict, lambda: paper_tables(rep), written, out_dir, as_json)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -26,6 +26,7 @@ days.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -81,7 +82,11 @@ class ProfileResult:
 
     def summary(self) -> pd.DataFrame:
         """Per scenario, site and period: surplus energy per hour [kWh/h], peak surplus
-        [kW], demand energy per hour [kWh/h]."""
+        [kW], demand energy per hour [kWh/h] (a copy: made once per result)."""
+        return self._summary.copy()
+
+    @functools.cached_property
+    def _summary(self) -> pd.DataFrame:
         keys = ["scenario", "period"]
         prof = self.profiles.merge(self.periods[[*keys, "window_h", "dt_s"]], on=keys)
         prof["surplus_kwh"] = prof["surplus_kw"] * prof["dt_s"] / 3600

@@ -439,32 +439,33 @@ def _interstation_table(study: Study, lanes: list[Lane], index: dict[LaneKey, in
                         summary: pd.DataFrame) -> pd.DataFrame:
     line = study.line
     n = line.n_interstations
+    names = ("distance_m", "run_time_s", "top_speed_mps", "traction_kwh", "braking_kwh",
+             "friction_kwh", "mass_t", "load_factor")
+    cols = {name: summary[name].to_numpy(dtype=float) for name in names}  # once, not per row
     rows = []
     for key, i in index.items():
         a, b = (key.k, key.k + 1) if key.direction == "up" else (n - key.k, n - key.k - 1)
-        row = summary.iloc[i]
         rows.append({"period": key.period, "direction": key.direction,
                      "from": line.stations[a].name, "to": line.stations[b].name,
-                     "distance_m": float(row.distance_m), "run_time_s": float(row.run_time_s),
-                     "top_speed_mps": float(row.top_speed_mps),
-                     "traction_kwh": float(row.traction_kwh),
-                     "braking_kwh": float(row.braking_kwh),
-                     "friction_kwh": float(row.friction_kwh), "mass_t": float(row.mass_t),
-                     "load_factor": float(row.load_factor)})
+                     **{name: float(cols[name][i]) for name in names}})
     return pd.DataFrame(rows)
 
 
 def _station_table(study: Study, inter: pd.DataFrame) -> pd.DataFrame:
     """Energy returned at the pantograph on the run into each station, per arriving train
     and per hour (both directions), per period."""
+    # the braking energies of the runs into each station, by (period, station, direction):
+    # one pass over the interstations (not a filter of the table per station)
+    into: dict[tuple[str, str, str], list[float]] = {}
+    for period, to, direction, kwh in zip(inter["period"], inter["to"], inter["direction"],
+                                          inter["braking_kwh"].to_numpy(dtype=float),
+                                          strict=True):
+        into.setdefault((period, to, direction), []).append(float(kwh))
     rows = []
     for p in study.timetable.periods:
-        block = inter[inter["period"] == p.name]
         for st in study.line.stations:
-            into = {d: block[(block["to"] == st.name) & (block["direction"] == d)]
-                    for d in DIRECTIONS}
-            regen = {d: float(-into[d]["braking_kwh"].sum()) if len(into[d]) else 0.0
-                     for d in DIRECTIONS}
+            regen = {d: float(-np.sum(into[(p.name, st.name, d)]))
+                     if (p.name, st.name, d) in into else 0.0 for d in DIRECTIONS}
             trains_per_h = 3600.0 / p.headway_s
             rows.append({"period": p.name, "station": st.name, "km": st.km,
                          "regenerated_kwh_up": regen["up"],
