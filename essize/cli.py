@@ -8,8 +8,10 @@ Long commands show their stages and a progress bar with elapsed time on stderr
 
 from __future__ import annotations
 
+import atexit
 import difflib
 import errno
+import gc
 import json
 import os
 import sys
@@ -112,6 +114,10 @@ def command(name: str, epilog: str = EXIT_CODES) -> Callable[[Callable], Callabl
 
 
 _state = {"debug": False}
+# at exit (after the handlers registered later, the worker pool's among them), leave the
+# objects of a finished command out of the interpreter's last garbage collections: with
+# NumPy, pandas and numba's compiler loaded that saves about 0.2-0.3 s of every command
+atexit.register(gc.freeze)
 # wide tables when piped or captured (rich would assume 80 columns); a terminal sets its own
 out = Console(highlight=False, width=None if sys.stdout.isatty() else 150)
 err = Console(stderr=True, highlight=False, soft_wrap=True)
@@ -135,9 +141,14 @@ def main(
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks on errors.")] = False,
     version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
                                           help="Print the version and exit.")] = False,
+    no_cache: Annotated[bool, typer.Option(
+        "--no-cache", help="Neither read nor write the on-disk cache of timetables "
+        "(as ESSIZE_CACHE=0).")] = False,
 ) -> None:
     """essize: regenerative energy, DC networks and ESS sizing for DC rail."""
     _state["debug"] = debug
+    if no_cache:
+        os.environ["ESSIZE_CACHE"] = "0"      # this process and the workers it forks
 
 
 def _given(name: str | None, given: tuple[Path | None, ...]) -> bool:

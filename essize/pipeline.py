@@ -41,10 +41,9 @@ def run_study(study: Study, *, solver: str = "CLARABEL", verify: bool = True,
     stage's name) hears the stages: the timetable, the network simulations (a count of
     scenarios x periods), the sizing's programs (a count of alternatives), each
     network-consistent alternative's iterations, the verification."""
-    from essize.profiles import profile_cached
+    from essize.profiles import profile_cached, timetable_cached
     from essize.regen import regen
     from essize.sizing import _sites, size
-    from essize.timetable import timetable
 
     p = as_progress(progress)
     missing = [b for b in ("line", "timetable", "supply") if getattr(study, b) is None]
@@ -55,7 +54,7 @@ def run_study(study: Study, *, solver: str = "CLARABEL", verify: bool = True,
     t0 = time.perf_counter()
     run = regen(study) if study.run is not None else None
     p.stage("timetable and fleets")
-    tt = timetable(study)
+    tt = timetable_cached(study)
     sites = _sites(study)[0] if study.sizing is not None else None
     prof = profile_cached(study, sites, tt=tt if not study.scenarios else None, progress=p)
     sized = None

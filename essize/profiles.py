@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from essize import cache
 from essize.config import Study, scenario_study, supply_warnings
 from essize.network import (
     BALANCE_KEYS,
@@ -248,22 +249,34 @@ _TIMETABLES: OrderedDict[str, TimetableResult] = OrderedDict()
 TIMETABLE_CACHE_SIZE = 8   # timetables kept per process (one per load scenario)
 
 
+# the modules (and packages) of essize a timetable is computed by: their source is part
+# of its key in the on-disk cache (essize.cache)
+TIMETABLE_MODULES = ("__init__", "config", "driving", "dynamics", "effort", "errors", "line",
+                     "timetable")
+
+
 def timetable_cached(study: Study) -> TimetableResult:
     """:func:`essize.timetable.timetable`, reused while everything but the supply (and the
     names, the sizing and the scenarios block) is the same: the trains' runs do not depend
     on the supply (the network meets or curtails their demand), so the plans the sizing
     simulates reuse the study's timetable, and so does a scenario that changes only the
-    supply (an outage). A scenario's own changes are already in its study."""
+    supply (an outage). A scenario's own changes are already in its study. Kept in this
+    process and, across processes, in the on-disk cache (:mod:`essize.cache`: the same
+    inputs, and the source of :data:`TIMETABLE_MODULES`); returned with this study."""
     data = study.model_dump(mode="json", exclude={"name", "description", "sizing", "supply",
                                                   "scenarios"})
-    key = hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
+    text = json.dumps(data, sort_keys=True)
+    key = hashlib.sha256(text.encode()).hexdigest()
     if key in _TIMETABLES:
         _TIMETABLES.move_to_end(key)
-        return _TIMETABLES[key]
-    result = _TIMETABLES[key] = timetable(study)
-    while len(_TIMETABLES) > TIMETABLE_CACHE_SIZE:
-        _TIMETABLES.popitem(last=False)
-    return result
+        result = _TIMETABLES[key]
+    else:
+        result = cache.cached("timetable", text, TIMETABLE_MODULES, lambda: timetable(study))
+        _TIMETABLES[key] = result
+        while len(_TIMETABLES) > TIMETABLE_CACHE_SIZE:
+            _TIMETABLES.popitem(last=False)
+    # computed for (or read from the disk for) another study with the same inputs
+    return result if result.study is study else dataclasses.replace(result, study=study)
 
 
 def profile_cached(study: Study, sites: pd.DataFrame | None = None,
