@@ -50,3 +50,46 @@ def test_enough_work_uses_the_pool_largest_job_here_first(two_workers):
     again = workers.map_runs(_job, items, min_work=1000)
     assert [v for _, v in again] == [v for _, v in done]
     assert all(pid != os.getpid() for pid, _ in again)
+
+
+def _mark_warm() -> None:
+    os.environ["ESSIZE_TEST_WARMED"] = str(os.getpid())
+
+
+def _warmed(scale: float, fleet: types.SimpleNamespace) -> tuple[int, str | None, float]:
+    return os.getpid(), os.environ.get("ESSIZE_TEST_WARMED"), float(fleet.km.sum()) * scale
+
+
+@pytest.mark.skipif("fork" not in __import__("multiprocessing").get_all_start_methods(),
+                    reason="no fork here")
+def test_prewarm_pool_takes_every_job_in_its_warmed_worker(two_workers):
+    if workers._foreign_threads():
+        pytest.skip("a thread in this process: no fork")
+    assert workers.prewarm(_mark_warm)
+    assert not workers.prewarm(_mark_warm)              # one pool
+    done = workers.map_runs(_warmed, _items([10, 20, 30]), min_work=10**9)  # small work
+    assert [v for *_, v in done] == [20.0, 40.0, 60.0]
+    pids = {pid for pid, _, _ in done}
+    assert pids != {os.getpid()}
+    assert len(pids) == 1
+    assert {warmed for _, warmed, _ in done} == {str(pids.pop())}  # its initializer ran
+    single = workers.map_runs(_warmed, _items([5]))
+    assert single[0][0] != os.getpid()
+
+
+def test_no_prewarm_with_one_worker(monkeypatch):
+    monkeypatch.setenv("ESSIZE_WORKERS", "1")
+    assert not workers.prewarm(_mark_warm)
+    assert workers._POOL is None
+
+
+def test_the_network_does_not_import_numba_until_it_solves():
+    # what lets a process whose runs go to warm workers skip numba's 1-2 s set-up
+    import subprocess
+    import sys
+
+    code = ("import sys, essize.profiles, essize.network; "
+            "print('numba' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, env={**os.environ, "PYTHONPATH": os.getcwd()})
+    assert out.stdout.strip() == "False"
