@@ -241,23 +241,6 @@ def _load(study: Path | None, overrides: list[str] | None, warn: bool = False) -
     return _warned(s) if warn else s
 
 
-@contextmanager
-def _prewarmed_network(study: Study) -> Iterator[None]:
-    """For the span of the block, a worker that loads the compiled network kernel from
-    now on while this process imports the rest and reads the timetable
-    (:func:`essize.workers.prewarmed`; none with ``ESSIZE_WORKERS=1``, one core or a study
-    without a supply): the network runs go to it, and this process does not load the
-    kernel (1-2 s of numba's set-up in each process)."""
-    if study.supply is None:
-        yield
-        return
-    from essize import workers
-    from essize._lazy import warm_network_kernel
-
-    with workers.prewarmed(warm_network_kernel):
-        yield
-
-
 def _warned(study: Study) -> Study:
     """Print what the study implies that its user should know (on stderr, so that
     ``--json`` output stays one object), and pass it on."""
@@ -371,19 +354,17 @@ def profile_cli(
         show_default=False)] = None,
 ) -> None:
     """Network of the fleet and per-site profiles of surplus regenerated power."""
+    from essize.profiles import profile
+    from essize.report import profile_tables, write_profile_outputs
+
     with errors_to_exit(study, out_dir):
         _check_outputs(("--out", out_dir, True))
         s = _load(study, overrides, warn=True)
-        with _prewarmed_network(s):     # before importing pandas and the rest, here
-            from essize.profiles import profile
-            from essize.report import profile_tables, write_profile_outputs
-
-            with progress_for(as_json) as bar:
-                result = profile(s, progress=bar)
-                if out_dir is not None:
-                    bar.stage("writing the outputs")
-                written = (write_profile_outputs(result, out_dir) if out_dir is not None
-                           else [])
+        with progress_for(as_json) as bar:
+            result = profile(s, progress=bar)
+            if out_dir is not None:
+                bar.stage("writing the outputs")
+            written = write_profile_outputs(result, out_dir) if out_dir is not None else []
         _emit(result.to_dict, lambda: profile_tables(result), written, out_dir, as_json)
 
 

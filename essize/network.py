@@ -52,13 +52,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from essize._lazy import LazyModule
+from essize import _netkernel
 from essize.chains import Chains
 from essize.chains import subset as _subset_chains
 from essize.config import Rectifier, RectifierRating, Study, SubstationSite
 from essize.errors import MISSING, ConfigError, ConvergenceError, Problem
-
-_netkernel = LazyModule("essize._netkernel")   # numba imported on the kernel's first use
 
 MIN_SPACING_M = 1.0
 IDLE_TRACK = 2        # track index of trains out of service (see _conductance_matrix)

@@ -25,16 +25,14 @@ from __future__ import annotations
 import atexit
 import concurrent.futures
 import concurrent.futures.process
-import contextlib
 import multiprocessing
 import os
 import threading
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 _POOL: concurrent.futures.ProcessPoolExecutor | None = None
 _POOL_SIZE = 0
-_POOL_WARM = False   # the pool was made by prewarm: its workers loaded what the jobs need
 
 
 def workers() -> int:
@@ -66,14 +64,10 @@ def map_runs(fn: Callable[..., Any], items: Sequence[tuple], min_work: int = 0
     """``[fn(*item) for item in items]``, on the pool when there is more than one item,
     more than one worker and at least ``min_work`` of work in all (:func:`_size`);
     results in order, a worker's exception raised here."""
-    global _POOL, _POOL_SIZE, _POOL_WARM
-    if _POOL_WARM and _POOL is not None and items:   # prewarm's workers take every job
-        futures = [_POOL.submit(fn, *item) for item in items]
-        return [f.result() for f in futures]
+    global _POOL, _POOL_SIZE
     n = min(workers(), len(items))
-    small = min_work > 0 and sum(_size(item) for item in items) < min_work
-    if (n <= 1 or small or _foreign_threads()
-            or "fork" not in multiprocessing.get_all_start_methods()):
+    if (n <= 1 or (min_work > 0 and sum(_size(item) for item in items) < min_work)
+            or _foreign_threads() or "fork" not in multiprocessing.get_all_start_methods()):
         return [fn(*item) for item in items]
     # the longest first, so that the last ones to finish are short
     order = sorted(range(len(items)), key=lambda i: -_size(items[i]))
@@ -81,7 +75,7 @@ def map_runs(fn: Callable[..., Any], items: Sequence[tuple], min_work: int = 0
     if _POOL is None or n > _POOL_SIZE:
         if _POOL is not None:
             _POOL.shutdown(wait=False, cancel_futures=True)
-            _POOL, _POOL_WARM = None, False
+            _POOL = None
         # the largest job here, before the fork: what it loads, the workers inherit
         first = order.pop(0)
         done[first] = fn(*items[first])
@@ -94,40 +88,6 @@ def map_runs(fn: Callable[..., Any], items: Sequence[tuple], min_work: int = 0
     futures = {i: _POOL.submit(fn, *items[i]) for i in order}
     done.update({i: f.result() for i, f in futures.items()})
     return [done[i] for i in range(len(items))]
-
-
-def prewarm(initializer: Callable[[], Any], size: int = 1) -> bool:
-    """Make a pool of ``size`` workers now, each running ``initializer`` as it starts
-    (loading the compiled kernel, say) while this process goes on (reading the study, its
-    timetable): every job :func:`map_runs` is then given goes to these workers (the work
-    this is for is small: the one worker by default leaves the other core to this
-    process). Nothing (False) with ``ESSIZE_WORKERS=1`` or one core, with a pool already
-    there, without ``fork`` or in a process with other threads. ``initializer`` must not
-    raise (the pool would be broken, and its jobs raise here)."""
-    global _POOL, _POOL_SIZE, _POOL_WARM
-    if (workers() <= 1 or _POOL is not None or _foreign_threads()
-            or "fork" not in multiprocessing.get_all_start_methods()):
-        return False
-    size = max(1, min(size, workers()))
-    _POOL = concurrent.futures.ProcessPoolExecutor(
-        max_workers=size, mp_context=multiprocessing.get_context("fork"),
-        initializer=initializer)
-    _POOL_SIZE, _POOL_WARM = size, True
-    _POOL.submit(int)             # start the workers now (a pool forks on its first job)
-    return True
-
-
-@contextlib.contextmanager
-def prewarmed(initializer: Callable[[], Any], size: int = 1) -> Iterator[bool]:
-    """:func:`prewarm` for the span of a block: the pool it made is shut down at the
-    block's end (so that later work in this process, a test's or a notebook's, never goes
-    to workers forked before it changed anything). Yields whether it made one."""
-    made = prewarm(initializer, size)
-    try:
-        yield made
-    finally:
-        if made:
-            _shutdown()
 
 
 def _foreign_threads() -> int:
@@ -143,10 +103,10 @@ def _foreign_threads() -> int:
 def _shutdown() -> None:
     """Stop the pool before the interpreter tears its modules down (else its manager
     thread's callback can fail noisily at exit)."""
-    global _POOL, _POOL_WARM
+    global _POOL
     if _POOL is not None:
         _POOL.shutdown(wait=True, cancel_futures=True)
-        _POOL, _POOL_WARM = None, False
+        _POOL = None
 
 
 def _size(item: tuple) -> int:
