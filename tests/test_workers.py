@@ -22,7 +22,9 @@ def _items(sizes: list[int]) -> list[tuple]:
 
 @pytest.fixture
 def two_workers(monkeypatch):
+    """Two workers, and no pool left by an earlier test (nor by this one)."""
     monkeypatch.setenv("ESSIZE_WORKERS", "2")
+    workers._shutdown()
     yield
     workers._shutdown()
 
