@@ -8,8 +8,10 @@ Long commands show their stages and a progress bar with elapsed time on stderr
 
 from __future__ import annotations
 
+import atexit
 import difflib
 import errno
+import gc
 import json
 import os
 import sys
@@ -112,6 +114,10 @@ def command(name: str, epilog: str = EXIT_CODES) -> Callable[[Callable], Callabl
 
 
 _state = {"debug": False}
+# at exit (after the handlers registered later, the worker pool's among them), leave the
+# objects of a finished command out of the interpreter's last garbage collections: with
+# NumPy, pandas and numba's compiler loaded that saves about 0.2-0.3 s of every command
+atexit.register(gc.freeze)
 # wide tables when piped or captured (rich would assume 80 columns); a terminal sets its own
 out = Console(highlight=False, width=None if sys.stdout.isatty() else 150)
 err = Console(stderr=True, highlight=False, soft_wrap=True)
@@ -135,9 +141,14 @@ def main(
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks on errors.")] = False,
     version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
                                           help="Print the version and exit.")] = False,
+    no_cache: Annotated[bool, typer.Option(
+        "--no-cache", help="Neither read nor write the on-disk cache of timetables "
+        "(as ESSIZE_CACHE=0).")] = False,
 ) -> None:
     """essize: regenerative energy, DC networks and ESS sizing for DC rail."""
     _state["debug"] = debug
+    if no_cache:
+        os.environ["ESSIZE_CACHE"] = "0"      # this process and the workers it forks
 
 
 def _given(name: str | None, given: tuple[Path | None, ...]) -> bool:
@@ -260,12 +271,14 @@ def _print_json(obj: object) -> None:
     sys.stdout.write(json.dumps(obj, indent=2, allow_nan=False) + "\n")
 
 
-def _emit(payload: dict, tables: Callable[[], list], written: list[Path],
-          out_dir: Path | None, as_json: bool) -> None:
+def _emit(payload: dict | Callable[[], dict], tables: Callable[[], list],
+          written: list[Path], out_dir: Path | None, as_json: bool) -> None:
     """Print a command's result: one JSON object (with the files written), or its tables
-    and a line saying what was written."""
+    and a line saying what was written. ``payload``: the JSON object, or what makes it
+    (called only for ``--json``: the tables do not need it)."""
     if as_json:
-        _print_json({**payload, "written": [str(p) for p in written]})
+        obj = payload() if callable(payload) else payload
+        _print_json({**obj, "written": [str(p) for p in written]})
         return
     for table in tables():
         out.print(table)
@@ -325,7 +338,7 @@ def timetable_cli(
             raise ConfigError([Problem("--period", period, "one of " + ", ".join(names))])
         result = timetable(s)
         written = write_timetable_outputs(result, out_dir) if out_dir is not None else []
-        _emit(result.to_dict(), lambda: timetable_tables(result, period or names[0]),
+        _emit(result.to_dict, lambda: timetable_tables(result, period or names[0]),
               written, out_dir, as_json)
 
 
@@ -352,7 +365,7 @@ def profile_cli(
             if out_dir is not None:
                 bar.stage("writing the outputs")
             written = write_profile_outputs(result, out_dir) if out_dir is not None else []
-        _emit(result.to_dict(), lambda: profile_tables(result), written, out_dir, as_json)
+        _emit(result.to_dict, lambda: profile_tables(result), written, out_dir, as_json)
 
 
 @command("size")
@@ -380,7 +393,7 @@ def size_cli(
             if out_dir is not None:
                 bar.stage("writing the outputs")
             written = write_sizing_outputs(result, out_dir) if out_dir is not None else []
-        _emit(result.to_dict(), lambda: sizing_tables(result), written, out_dir, as_json)
+        _emit(result.to_dict, lambda: sizing_tables(result), written, out_dir, as_json)
 
 
 @command("evaluate")
@@ -412,7 +425,7 @@ def evaluate_cli(
         with progress_for(as_json) as bar:
             ev = evaluate(s, p, progress=bar)
         written = write_evaluation(ev, out_dir) if out_dir is not None else []
-        _emit(ev.to_dict(), lambda: [evaluation_table(ev, p.name or plan.stem)], written,
+        _emit(ev.to_dict, lambda: [evaluation_table(ev, p.name or plan.stem)], written,
               out_dir, as_json)
 
 
@@ -707,7 +720,7 @@ def paper_cli(
         _check_outputs(("--out", out_dir, True))
         rep = reproduce(_load(None, overrides))
         written = write_outputs(rep, out_dir) if out_dir is not None else []
-        _emit(rep.to_dict(), lambda: paper_tables(rep), written, out_dir, as_json)
+        _emit(rep.to_dict, lambda: paper_tables(rep), written, out_dir, as_json)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -26,6 +26,7 @@ days.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -36,6 +37,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from essize import cache
 from essize.config import Study, scenario_study, supply_warnings
 from essize.network import (
     BALANCE_KEYS,
@@ -46,7 +48,7 @@ from essize.network import (
 )
 from essize.progress import ProgressLike, as_progress
 from essize.timetable import Fleet, TimetableResult, run_fleet, timetable
-from essize.workers import map_runs
+from essize.workers import RUN_POOL_MIN_WORK, map_runs
 
 
 @dataclass(frozen=True)
@@ -81,7 +83,11 @@ class ProfileResult:
 
     def summary(self) -> pd.DataFrame:
         """Per scenario, site and period: surplus energy per hour [kWh/h], peak surplus
-        [kW], demand energy per hour [kWh/h]."""
+        [kW], demand energy per hour [kWh/h] (a copy: made once per result)."""
+        return self._summary.copy()
+
+    @functools.cached_property
+    def _summary(self) -> pd.DataFrame:
         keys = ["scenario", "period"]
         prof = self.profiles.merge(self.periods[[*keys, "window_h", "dt_s"]], on=keys)
         prof["surplus_kwh"] = prof["surplus_kw"] * prof["dt_s"] / 3600
@@ -243,22 +249,34 @@ _TIMETABLES: OrderedDict[str, TimetableResult] = OrderedDict()
 TIMETABLE_CACHE_SIZE = 8   # timetables kept per process (one per load scenario)
 
 
+# the modules (and packages) of essize a timetable is computed by: their source is part
+# of its key in the on-disk cache (essize.cache)
+TIMETABLE_MODULES = ("__init__", "config", "driving", "dynamics", "effort", "errors", "line",
+                     "timetable")
+
+
 def timetable_cached(study: Study) -> TimetableResult:
     """:func:`essize.timetable.timetable`, reused while everything but the supply (and the
     names, the sizing and the scenarios block) is the same: the trains' runs do not depend
     on the supply (the network meets or curtails their demand), so the plans the sizing
     simulates reuse the study's timetable, and so does a scenario that changes only the
-    supply (an outage). A scenario's own changes are already in its study."""
+    supply (an outage). A scenario's own changes are already in its study. Kept in this
+    process and, across processes, in the on-disk cache (:mod:`essize.cache`: the same
+    inputs, and the source of :data:`TIMETABLE_MODULES`); returned with this study."""
     data = study.model_dump(mode="json", exclude={"name", "description", "sizing", "supply",
                                                   "scenarios"})
-    key = hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
+    text = json.dumps(data, sort_keys=True)
+    key = hashlib.sha256(text.encode()).hexdigest()
     if key in _TIMETABLES:
         _TIMETABLES.move_to_end(key)
-        return _TIMETABLES[key]
-    result = _TIMETABLES[key] = timetable(study)
-    while len(_TIMETABLES) > TIMETABLE_CACHE_SIZE:
-        _TIMETABLES.popitem(last=False)
-    return result
+        result = _TIMETABLES[key]
+    else:
+        result = cache.cached("timetable", text, TIMETABLE_MODULES, lambda: timetable(study))
+        _TIMETABLES[key] = result
+        while len(_TIMETABLES) > TIMETABLE_CACHE_SIZE:
+            _TIMETABLES.popitem(last=False)
+    # computed for (or read from the disk for) another study with the same inputs
+    return result if result.study is study else dataclasses.replace(result, study=study)
 
 
 def profile_cached(study: Study, sites: pd.DataFrame | None = None,
@@ -401,7 +419,8 @@ def _profile_scenario(study: Study, fleets: dict[str, Fleet], sites: pd.DataFram
                       ) -> tuple[pd.DataFrame, pd.DataFrame, dict[str, NetworkRun]]:
     """One scenario's profiles, period rows and network runs."""
     model = NetworkModel.from_study(study)
-    done = map_runs(simulate_fleet, [(model, fleet) for fleet in fleets.values()])
+    done = map_runs(simulate_fleet, [(model, fleet) for fleet in fleets.values()],
+                    min_work=RUN_POOL_MIN_WORK)
     runs = dict(zip(fleets, done, strict=True))
     attributed = {name: attribute(run, sites) for name, run in runs.items()}  # once per run
     period_rows, frames = [], []
