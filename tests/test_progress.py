@@ -103,13 +103,20 @@ def test_prefixed_and_recorder() -> None:
 
 @pytest.fixture(scope="module")
 def recorded():
-    """run_study of the sizing tests' small line, ESS with the network in the loop."""
+    """run_study of the sizing tests' small line, ESS with the network in the loop, with
+    this process's profiles forgotten (a test run earlier in the same process may have
+    profiled the same line: the stage would then be "network and profiles (reused)")."""
+    from collections import OrderedDict
+
+    from essize import profiles
     from essize.config import validate_study
     from essize.pipeline import run_study
     from tests.test_sizing import small_line_data
 
     rec = Recorder()
-    result = run_study(validate_study(small_line_data(network=True)), progress=rec)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(profiles, "_CACHE", OrderedDict())
+        result = run_study(validate_study(small_line_data(network=True)), progress=rec)
     return rec, result
 
 

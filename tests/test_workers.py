@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import os
 import types
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from essize import workers
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def _job(scale: float, fleet: types.SimpleNamespace) -> tuple[int, float]:
@@ -37,18 +40,45 @@ def test_small_work_stays_in_process(two_workers):
     assert workers._POOL is None
 
 
+_POOL_SCRIPT = """
+import json, os, sys, types
+import numpy as np
+from essize import workers
+
+def job(scale, fleet):
+    return os.getpid(), float(fleet.km.sum()) * scale
+
+if __name__ == "__main__":
+    items = [(2.0, types.SimpleNamespace(km=np.ones(n))) for n in (300, 1000, 200, 500)]
+    first = workers.map_runs(job, items, min_work=1000)
+    again = workers.map_runs(job, items, min_work=1000)
+    print(json.dumps({"pid": os.getpid(), "first": first, "again": again}))
+"""
+
+
 @pytest.mark.skipif("fork" not in __import__("multiprocessing").get_all_start_methods(),
                     reason="no fork here")
-def test_enough_work_uses_the_pool_largest_job_here_first(two_workers):
-    if workers._foreign_threads():
-        pytest.skip("a thread in this process: no fork")
-    items = _items([300, 1000, 200, 500])
-    done = workers.map_runs(_job, items, min_work=1000)
+def test_enough_work_uses_the_pool_largest_job_here_first(tmp_path):
+    """In a fresh process (one thread, as the command line is: a test process may hold
+    other threads, and then the runs stay in it), two workers."""
+    import json
+    import subprocess
+    import sys
+
+    script = tmp_path / "pool.py"
+    script.write_text(_POOL_SCRIPT, encoding="utf-8")
+    env = {**os.environ, "ESSIZE_WORKERS": "2",
+           "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT),
+                                                       os.environ.get("PYTHONPATH")]))}
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         env=env, timeout=120, check=False)
+    assert out.returncode == 0, out.stderr
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    done, again, me = res["first"], res["again"], res["pid"]
     assert [v for _, v in done] == [600.0, 2000.0, 400.0, 1000.0]     # in order
     pids = [pid for pid, _ in done]
-    assert pids[1] == os.getpid()                   # the largest, before the fork
-    assert all(p != os.getpid() for i, p in enumerate(pids) if i != 1)
+    assert pids[1] == me                            # the largest, before the fork
+    assert all(p != me for i, p in enumerate(pids) if i != 1)
     # the pool is reused: every job in a worker now
-    again = workers.map_runs(_job, items, min_work=1000)
     assert [v for _, v in again] == [v for _, v in done]
-    assert all(pid != os.getpid() for pid, _ in again)
+    assert all(pid != me for pid, _ in again)
