@@ -27,6 +27,7 @@ import concurrent.futures
 import concurrent.futures.process
 import multiprocessing
 import os
+import sys
 import threading
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -43,13 +44,15 @@ def workers() -> int:
             return max(1, int(env))
         except ValueError:
             return 1
-    try:
-        from distributed import get_worker
-
-        get_worker()
-        return 1                      # a Dask worker: the sweep spreads the variants
-    except (ImportError, ValueError):
-        pass
+    # a Dask worker (the sweep spreads the variants) has imported distributed already;
+    # a process that has not is none, and need not pay its import (about 1 s)
+    dask = sys.modules.get("distributed")
+    if dask is not None:
+        try:
+            dask.get_worker()
+            return 1
+        except (AttributeError, ValueError):
+            pass
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
         os.cpu_count() or 1)
 

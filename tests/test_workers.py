@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 import types
 from pathlib import Path
 
@@ -82,3 +83,26 @@ def test_enough_work_uses_the_pool_largest_job_here_first(tmp_path):
     # the pool is reused: every job in a worker now
     assert [v for _, v in again] == [v for _, v in done]
     assert all(pid != me for pid, _ in again)
+
+
+def test_a_dask_worker_runs_in_process_and_others_do_not_import_distributed(monkeypatch):
+    """workers(): 1 inside a Dask worker (the sweep spreads the variants there); elsewhere
+    the cores, found without importing distributed when nothing has (its import costs
+    about 1 s of every command)."""
+    monkeypatch.delenv("ESSIZE_WORKERS", raising=False)
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
+        os.cpu_count() or 1)
+
+    def inside():
+        return object()
+
+    def outside():
+        raise ValueError("No worker found")
+
+    monkeypatch.setitem(sys.modules, "distributed", types.SimpleNamespace(get_worker=inside))
+    assert workers.workers() == 1
+    monkeypatch.setitem(sys.modules, "distributed", types.SimpleNamespace(get_worker=outside))
+    assert workers.workers() == cores
+    monkeypatch.delitem(sys.modules, "distributed")
+    assert workers.workers() == cores
+    assert "distributed" not in sys.modules
