@@ -28,7 +28,6 @@ import hashlib
 import os
 import pickle
 import platform
-import tempfile
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any, TypeVar
@@ -108,24 +107,24 @@ def load(kind: str, key: str) -> Any | None:
 
 
 def store(kind: str, key: str, value: Any) -> Path | None:
-    """Write ``value`` under ``key`` atomically (temporary file, then rename); the path,
-    or None where the folder cannot be written."""
+    """Write ``value`` under ``key`` as every output is written
+    (:func:`essize.io.write_file_atomic`: a temporary file beside it, fsynced, renamed;
+    those of killed writers swept away); the path, or None where the folder cannot be
+    written."""
+    from essize.errors import ConfigError
+    from essize.io import write_file_atomic
+
     folder = cache_dir()
-    path = _path(kind, key)
-    tmp = None
+
+    def write(tmp: Path) -> None:
+        with tmp.open("wb") as handle:
+            pickle.dump((MAGIC, key, value), handle, protocol=pickle.HIGHEST_PROTOCOL)
+
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp", dir=folder)
-        with os.fdopen(fd, "wb") as handle:
-            pickle.dump((MAGIC, key, value), handle, protocol=pickle.HIGHEST_PROTOCOL)
-        os.replace(tmp, path)
-        tmp = None
-    except (OSError, pickle.PicklingError, TypeError, AttributeError):
+        path = write_file_atomic(_path(kind, key), write, option="cache")
+    except (OSError, ConfigError, pickle.PicklingError, TypeError, AttributeError):
         return None
-    finally:
-        if tmp is not None:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
     _trim(folder)
     return path
 

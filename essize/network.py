@@ -1020,12 +1020,6 @@ def _keep_solutions(known: dict, ess: EssModel, dt_s: float, rows: np.ndarray,
     known["batches"].append((rows, slot, res))
 
 
-def _view_nodes(fields: dict[str, np.ndarray], rows: np.ndarray) -> np.ndarray:
-    """Node voltages (rows, nodes) [V] of some steps of a result kept as fields."""
-    return np.concatenate([fields["v_sub_v"][rows], fields["v_ess_v"][rows],
-                           fields["v_bond_v"][rows], fields["v_train_v"][rows]], axis=1)
-
-
 def _with_stored(res: NetworkResult, e_start: np.ndarray) -> NetworkResult:
     fields = {f: getattr(res, f) for f in NetworkResult.__dataclass_fields__}
     fields["e_ess_j"] = e_start
@@ -1174,17 +1168,6 @@ def reference_path():
         yield
     finally:
         _KERNEL[0] = before
-
-
-@dataclass(frozen=True)
-class _KnownLosses:
-    """Conductor losses per step computed by the kernel, in the place of the operators'
-    ``losses`` for :func:`_results`."""
-
-    p_loss_w: np.ndarray
-
-    def losses(self, v: np.ndarray) -> np.ndarray:
-        return self.p_loss_w
 
 
 def _kernel_model(model: NetworkModel) -> tuple:
@@ -1403,15 +1386,9 @@ def _floating(model: NetworkModel, p: np.ndarray, caps: np.ndarray | None
     device passes no current with every node at that level (then KCL holds trivially);
     no current is below ``TOL_A``, the solver's own balance."""
     # only steps where no train draws (more than TOL_A at the lowest possible level)
-    idle = np.flatnonzero(np.all(p <= TOL_A * float(np.max(model.u0_v)), axis=1))
+    idle, level, trial = _float_trial(model, p)
     if not len(idle):
         return idle, np.zeros(0)
-    floor = float(np.max(model.u0_v)) + KINK_V
-    braking = p[idle] < 0.0
-    held = np.where(braking, chopper_voltage(model.u_regen_max_v, np.maximum(-p[idle], 0.0)),
-                    0.0).max(axis=1, initial=0.0)
-    level = np.maximum(floor, held * (1.0 + 1e-12))
-    trial = np.broadcast_to(level[:, None], (len(idle), model.n_bond + p.shape[1]))
     i_q, _ = _device_currents(model, trial, p[idle], model.n_bond, None,
                               None if caps is None else caps[idle])
     ok = np.all(np.abs(i_q) <= TOL_A, axis=1)
@@ -1534,7 +1511,7 @@ def _corner_fraction(v: np.ndarray, dv: np.ndarray, thresholds: np.ndarray,
     return np.clip(frac, 1e-3, 1.0)
 
 
-def _results(model: NetworkModel, ops: Chains | _DenseOps | _KnownLosses, v: np.ndarray,
+def _results(model: NetworkModel, ops: Chains | _DenseOps, v: np.ndarray,
              p: np.ndarray, iterations: np.ndarray, caps: np.ndarray | None,
              i_dev: np.ndarray | None = None) -> NetworkResult:
     """Every quantity of the steps from their node voltages ``v`` [V] (``i_dev``: the
