@@ -314,13 +314,50 @@ def test_alternatives_equal_linprog_with_bounds(allow_ess: bool, allow_inv: bool
     e = econ(techs, a_e={"sc": 50.0}, a_p={"sc": 1.0}, price=0.12, export=0.1,
              a_inv=1.0, eta_inv=0.97)
     data = random_site(rng)
-    ours = SiteProgram(data, tuple(techs), False).solve(e, allow_ess, allow_inv)
     fun, _x, _cols = linprog_optimum(data, techs, e, allow_ess, allow_inv)
-    assert ours.objective_keur * 1e3 == pytest.approx(fun, rel=RTOL)
-    if not allow_ess:
-        assert ours.energy_kwh[0] == 0.0
-    if not allow_inv:
-        assert ours.inverter_kw == 0.0
+    # the full program with the other device excluded, and the program built without it
+    for devices in ((True, True), (allow_ess, allow_inv)):
+        ours = SiteProgram(data, tuple(techs), False, devices=devices).solve(
+            e, allow_ess, allow_inv)
+        assert ours.objective_keur * 1e3 == pytest.approx(fun, rel=RTOL)
+        if not allow_ess:
+            assert ours.energy_kwh[0] == 0.0
+        if not allow_inv:
+            assert ours.inverter_kw == 0.0
+
+
+@pytest.mark.parametrize("network", [False, True])
+@pytest.mark.parametrize("charge", [0.0, 60.0])
+@pytest.mark.parametrize(("allow_ess", "allow_inv"), [(True, False), (False, True)])
+def test_program_without_a_device_equals_the_full_one(allow_ess: bool, allow_inv: bool,
+                                                      charge: float, network: bool) -> None:
+    """A program built without the device an alternative excludes (its variables left
+    out) has the full program's optimum with that device held at zero: the same
+    capacities, flows and net benefit; with a demand charge, and with network-measured
+    values per step (which the nearest-site LP of linprog_optimum does not cover)."""
+    rng = np.random.default_rng(23)
+    techs = (tech(name="sc", soc_min=0.25, max_c_rate_per_h=300.0),
+             tech(name="li", soc_min=0.1, soc_max=0.9, max_c_rate_per_h=2.0))
+    e = dataclasses.replace(
+        econ(list(techs), a_e={"sc": 40.0, "li": 6.0}, a_p={"sc": 1.0, "li": 2.0},
+             wear={"sc": 0.001, "li": 0.02}, price=0.12, export=0.1, a_inv=1.0,
+             eta_inv=0.97), demand_charge=charge)
+    data = random_site(rng)
+    if network:
+        n = data.n_steps
+        data = dataclasses.replace(data, absorb_factor=rng.uniform(-0.3, 0.2, n),
+                                   discharge_factor=rng.uniform(0.9, 1.3, n))
+    full, alone = (SiteProgram(data, techs, True, devices=d).solve(e, allow_ess, allow_inv)
+                   for d in ((True, True), (allow_ess, allow_inv)))
+    assert full.energy_kwh.sum() + full.inverter_kw > 0   # it invests: not 0 = 0
+    for name in ("energy_kwh", "power_kw", "inverter_kw", "discharged_kwh_per_year",
+                 "exported_kwh_per_year", "taken_kwh_per_year", "peak_reduction_kw"):
+        assert np.asarray(getattr(alone, name)) == pytest.approx(
+            np.asarray(getattr(full, name)), rel=1e-5, abs=1e-3), name
+    worth = [s.annual_saving_eur(e) - s.annualised_cost_eur(e) for s in (full, alone)]
+    assert worth[1] == pytest.approx(worth[0], rel=1e-6)
+    with pytest.raises(ValueError, match="built without"):
+        SiteProgram(data, techs, False, devices=(allow_ess, allow_inv)).solve(e, True, True)
 
 
 # --------------------------------------------------------------------------------------

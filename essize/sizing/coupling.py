@@ -435,7 +435,8 @@ class _Loop:
         falls = [0.0, 0.0]
         joined = self.econ.demand_charge > 0 and bool(jobs) and bool(meters)
         if joined:
-            programs = [SiteProgram(job[0], techs, False) for job in jobs]
+            programs = [SiteProgram(job[0], techs, False, devices=(job[4], job[5]))
+                        for job in jobs]
             joint = solve_joint(programs, meters, self.study.sizing.demand_interval_min
                                 * 60.0, self.econ, [(job[4], job[5]) for job in jobs],
                                 [[job[8][k] for job in jobs] for k in range(2)],

@@ -123,7 +123,7 @@ def _site_terms(program: SiteProgram, blocks: list[tuple[int, int, sp.csr_matrix
     interval mean's fall per MW the site absorbs or discharges at its kept steps."""
     d = program.data
     i_s, i_d = program._index
-    n_s, n_d = program.flows[0].shape[0], program.flows[1].shape[0]
+    n_s, n_d = program._shape
     parts: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {"a": [], "g": []}
     firsts, steps = d.windows["first"].to_numpy(), d.windows["steps"].to_numpy()
     offset = 0
@@ -174,7 +174,7 @@ class JointProgram:
             a_mat, g_mat = _site_terms(p, blocks, self.meters, n_rows)
             if a_mat.nnz:
                 fall = fall + a_mat @ p.flows[0]
-            if g_mat.nnz:
+            if g_mat.nnz and p.flows[1] is not None:
                 fall = fall + g_mat @ p.flows[1]
         cons = [c for p in self.programs for c in p.problem.constraints]
         cons.append(pick @ peak + fall >= base)

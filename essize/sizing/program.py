@@ -304,6 +304,9 @@ class SiteProgram:
     techs: tuple[Technology, ...]
     demand_charge: bool
     demand_interval_s: float = DEMAND_INTERVAL_S
+    # the devices the program can size (ESS, inverter): the variables of the others are
+    # left out (a smaller program, the same optimum as the full one with them excluded)
+    devices: tuple[bool, bool] = (True, True)
     problem: cp.Problem = field(init=False, repr=False)
     par: dict[str, cp.Parameter] = field(init=False, repr=False)
     planes: list = field(init=False, repr=False)       # per technology (A, B) parameters
@@ -340,64 +343,81 @@ class SiteProgram:
             ("soc_max", n_k), ("c_rate", n_k), ("e_max", n_k), ("p_max", n_k),
             ("inv_max", ()), ("demand_charge", ()), ("e_min", n_k), ("p_min", n_k),
             ("inv_min", ()), ("x_slope", n_s), ("x_floor", n_s))}
-        e_cap = cp.Variable(n_k, nonneg=True, name="E")
-        p_cap = cp.Variable(n_k, nonneg=True, name="P")
-        inv = cp.Variable(nonneg=True, name="P_inv")
-        c = cp.Variable((n_s, n_k), nonneg=True, name="c")
-        dis = cp.Variable((n_d, n_k), nonneg=True, name="d")
-        x = cp.Variable(n_s, nonneg=True, name="x")
-        e = cp.Variable((n_r, n_k), nonneg=True, name="e")
-        cons = [cp.sum(c, axis=1) + x <= s_mw, cp.sum(dis, axis=1) <= q_mw, x <= inv,
-                inv <= par["inv_max"], e_cap <= par["e_max"], p_cap <= par["p_max"],
-                inv >= par["inv_min"], e_cap >= par["e_min"], p_cap >= par["p_min"],
-                p_cap <= cp.multiply(par["c_rate"], e_cap)]
-        if d.absorb_factor is not None:
-            # the inverter's controller takes all it is offered up to its rating: a floor
-            # on its intake (zero but in a trust region, see prepare)
-            cons.append(x >= cp.multiply(par["x_slope"], inv) + par["x_floor"])
-        for k in range(n_k):
-            cons += [c[:, k] <= p_cap[k], dis[:, k] <= p_cap[k],
-                     e[:, k] >= par["soc_min"][k] * e_cap[k],
-                     e[:, k] <= par["soc_max"][k] * e_cap[k],
-                     shift @ e[:, k] == par["eta_c_h"][k] * (a_s @ c[:, k])
-                     - par["inv_eta_d_h"][k] * (a_d @ dis[:, k])]
+        has_ess, has_inv = self.devices
+        if not (has_ess or has_inv):
+            raise ValueError(f"site {d.site}: a program needs an ESS or an inverter to size")
+        var: dict[str, cp.Variable] = {}
+        cons: list[cp.Constraint] = []
+        absorbed, discharged_mw = None, None       # per kept step [MW]
+        cost, value = [], []                       # the objective's terms [kEUR/yr]
         wh_s, wh_d = self._wh
-        # MWh/yr per technology: a variable, so that the replacement's planes below share
-        # one dense row of the constraint matrix (not one each)
-        discharged = cp.Variable(n_k, name="discharged")
-        cons.append(discharged == wh_d @ dis)
-        # the energy part's replacement: the largest of its planes (replacement_planes)
-        planes = [(cp.Parameter(N_PLANES, name=f"rep_a{k}"),
-                   cp.Parameter(N_PLANES, name=f"rep_b{k}")) for k in range(n_k)]
-        cost = (cp.sum(cp.hstack([cp.max(a * e_cap[k] + b * discharged[k])
-                                  for k, (a, b) in enumerate(planes)]))
-                + par["om_e"] @ e_cap + par["a_p"] @ p_cap + par["a_inv"] * inv)
-        if d.absorb_factor is None:
-            value = par["price"] * cp.sum(discharged) + par["export_value"] * (wh_s @ x)
-        else:       # the network's measured value of each step's flows (SiteData)
+        planes: list = []
+        if has_ess:
+            e_cap = var["E"] = cp.Variable(n_k, nonneg=True, name="E")
+            p_cap = var["P"] = cp.Variable(n_k, nonneg=True, name="P")
+            c = var["c"] = cp.Variable((n_s, n_k), nonneg=True, name="c")
+            dis = var["d"] = cp.Variable((n_d, n_k), nonneg=True, name="d")
+            e = var["e"] = cp.Variable((n_r, n_k), nonneg=True, name="e")
+            absorbed, discharged_mw = cp.sum(c, axis=1), cp.sum(dis, axis=1)
+            cons += [discharged_mw <= q_mw, e_cap <= par["e_max"], p_cap <= par["p_max"],
+                     e_cap >= par["e_min"], p_cap >= par["p_min"],
+                     p_cap <= cp.multiply(par["c_rate"], e_cap)]
+            for k in range(n_k):
+                cons += [c[:, k] <= p_cap[k], dis[:, k] <= p_cap[k],
+                         e[:, k] >= par["soc_min"][k] * e_cap[k],
+                         e[:, k] <= par["soc_max"][k] * e_cap[k],
+                         shift @ e[:, k] == par["eta_c_h"][k] * (a_s @ c[:, k])
+                         - par["inv_eta_d_h"][k] * (a_d @ dis[:, k])]
+            # MWh/yr per technology: a variable, so that the replacement's planes below
+            # share one dense row of the constraint matrix (not one each)
+            discharged = cp.Variable(n_k, name="discharged")
+            cons.append(discharged == wh_d @ dis)
+            # the energy part's replacement: the largest of its planes (replacement_planes)
+            planes = [(cp.Parameter(N_PLANES, name=f"rep_a{k}"),
+                       cp.Parameter(N_PLANES, name=f"rep_b{k}")) for k in range(n_k)]
+            cost += [cp.sum(cp.hstack([cp.max(a * e_cap[k] + b * discharged[k])
+                                       for k, (a, b) in enumerate(planes)])),
+                     par["om_e"] @ e_cap, par["a_p"] @ p_cap]
+            if d.absorb_factor is None:
+                value.append(par["price"] * cp.sum(discharged))
+        if has_inv:
+            inv = var["P_inv"] = cp.Variable(nonneg=True, name="P_inv")
+            x = var["x"] = cp.Variable(n_s, nonneg=True, name="x")
+            absorbed = x if absorbed is None else absorbed + x
+            cons += [x <= inv, inv <= par["inv_max"], inv >= par["inv_min"]]
+            if d.absorb_factor is not None:
+                # the inverter's controller takes all it is offered up to its rating: a
+                # floor on its intake (zero but in a trust region, see prepare)
+                cons.append(x >= cp.multiply(par["x_slope"], inv) + par["x_floor"])
+            cost.append(par["a_inv"] * inv)
+            value.append(par["export_value"] * (wh_s @ x))
+        cons.append(absorbed <= s_mw)      # surplus: charged, exported, the rest burnt
+        if d.absorb_factor is not None:     # the network's measured value of each step's flows
             f_a, f_d = self._factors
-            value = (par["price"] * (f_d @ cp.sum(dis, axis=1)
-                                     + f_a @ (cp.sum(c, axis=1) + x))
-                     + par["export_value"] * (wh_s @ x))
-        objective = cost - value
+            value.append(par["price"] * (f_a @ absorbed))
+            if discharged_mw is not None:
+                value.append(par["price"] * (f_d @ discharged_mw))
+        objective = sum(cost[1:], cost[0]) - sum(value[1:], value[0])
         # the metered peak: the highest mean of the catchment's demand over a metering
         # interval (nearest-site picture; with the network's values the substations' own
         # peaks are metered, in the joint program of essize.sizing.joint)
         self._meter = None
-        if len(i_d) and d.absorb_factor is None:
+        if len(i_d) and d.absorb_factor is None and has_ess:
             m = window_intervals(d, self.demand_interval_s)[:, i_d]
             self._meter = (m, m @ (d.demand_kw[i_d] / 1e3))
         if self.demand_charge and self._meter is not None:
             peak = cp.Variable(nonneg=True, name="peak")
             m, mean_q = self._meter
-            cons.append(peak >= mean_q - m @ cp.sum(dis, axis=1))
+            cons.append(peak >= mean_q - m @ discharged_mw)
             objective = objective + par["demand_charge"] * peak
-        # each kept step's absorbed and discharged power [MW] (the joint program's terms)
-        self.flows = (cp.sum(c, axis=1) + x, cp.sum(dis, axis=1))
+        # each kept step's absorbed and discharged power [MW] (the joint program's terms;
+        # None: the site does not discharge)
+        self.flows = (absorbed, discharged_mw)
+        self._shape = (n_s, n_d)
         self.problem = cp.Problem(cp.Minimize(objective), cons)
         self.planes = planes
         self.par = par
-        self.var = {"E": e_cap, "P": p_cap, "P_inv": inv, "c": c, "d": dis, "x": x, "e": e}
+        self.var = var
         self._h_max = h_max
         # the most energy any window offers to store [MWh] (a bound for E, see set_values)
         win = np.repeat(np.arange(len(d.windows)), d.windows["steps"].to_numpy()) \
@@ -410,12 +430,16 @@ class SiteProgram:
     def set_values(self, econ: Economics, allow_ess: bool, allow_inv: bool) -> None:
         """Set every parameter (units scaled to MW, MWh, kEUR: EUR/kWh = kEUR/MWh)."""
         par, techs = self.par, self.techs
+        if (allow_ess and not self.devices[0]) or (allow_inv and not self.devices[1]):
+            raise ValueError(f"site {self.data.site}: the program was built without "
+                             f"{'an ESS' if allow_ess and not self.devices[0] else 'an inverter'}"
+                             f" to size")
         # network-measured values are at the AC side already; the nearest-site picture
         # values a discharged kWh at the AC energy it saves, ac_per_dc
         par["price"].value = econ.price * (econ.ac_per_dc if self.data.absorb_factor is None
                                            else 1.0)
         par["export_value"].value = econ.export_price * econ.eta_inv
-        for (a, b), t in zip(self.planes, techs, strict=True):
+        for (a, b), t in zip(self.planes, techs if self.planes else (), strict=True):
             a.value, b.value = econ.replacement(t.name)
         par["om_e"].value = np.array([econ.om_e[t.name] for t in techs])
         par["a_p"].value = np.array([econ.a_p[t.name] for t in techs])
@@ -494,17 +518,25 @@ class SiteProgram:
         this site's is part of a joint one (its statistics; the objective is this
         site's part)."""
         stats = (problem or self.problem).solver_stats
-        v, d = self.var, self.data
+        d = self.data
         i_s, i_d = self._index
         wh_s, wh_d = self._wh
-        e_kwh = np.where(v["E"].value * 1e3 < ZERO_KWH, 0.0, v["E"].value * 1e3)
-        p_kw = np.where(v["P"].value * 1e3 < ZERO_KW, 0.0, v["P"].value * 1e3)
-        inv_kw = float(v["P_inv"].value) * 1e3
+        n_k, (n_s, n_d) = len(self.techs), self._shape
+
+        def value(name: str, shape: Any) -> np.ndarray:
+            """A variable's value, zero where the program has no such variable."""
+            var = self.var.get(name)
+            return np.zeros(shape) if var is None else np.asarray(var.value, dtype=float)
+
+        e_mw, p_mw = value("E", n_k), value("P", n_k)
+        e_kwh = np.where(e_mw * 1e3 < ZERO_KWH, 0.0, e_mw * 1e3)
+        p_kw = np.where(p_mw * 1e3 < ZERO_KW, 0.0, p_mw * 1e3)
+        inv_kw = float(value("P_inv", ())) * 1e3
         inv_kw = 0.0 if inv_kw < ZERO_KW else inv_kw
         # flows of a capacity reported as zero are solver round-off: zero them too
-        dis = np.where(p_kw[None, :] > 0, v["d"].value * 1e3, 0.0)[: len(i_d)]   # kW
-        chg = np.where(p_kw[None, :] > 0, v["c"].value * 1e3, 0.0)[: len(i_s)]
-        x = (v["x"].value * 1e3 if inv_kw > 0 else np.zeros(len(wh_s)))[: len(i_s)]
+        dis = np.where(p_kw[None, :] > 0, value("d", (n_d, n_k)) * 1e3, 0.0)[: len(i_d)]
+        chg = np.where(p_kw[None, :] > 0, value("c", (n_s, n_k)) * 1e3, 0.0)[: len(i_s)]
+        x = (value("x", n_s) * 1e3 if inv_kw > 0 else np.zeros(len(wh_s)))[: len(i_s)]
         discharged = (wh_d[: len(i_d), None] * dis).sum(axis=0)       # kWh/yr per tech
         taken = float(wh_s[: len(i_s)] @ (chg.sum(axis=1) + x))
         exported = float(wh_s[: len(i_s)] @ x) * econ.eta_inv
@@ -675,7 +707,7 @@ def solve_site(data: SiteData, techs: tuple[Technology, ...], demand_charge: boo
                bounds: Sequence[Bounds | None]) -> list[SiteSolution]:
     """One site's program built and solved once per entry of ``bounds`` (a job for the
     local cores, :func:`essize.workers.map_runs`: its arguments and results pickle)."""
-    program = SiteProgram(data, techs, demand_charge)
+    program = SiteProgram(data, techs, demand_charge, devices=(allow_ess, allow_inv))
     return [program.solve(econ, allow_ess, allow_inv, solver, label, b) for b in bounds]
 
 
@@ -685,17 +717,18 @@ PROGRAM_CACHE_SIZE = 256
 
 def _program(key: tuple, alt: str, own: tuple[str, ...], data: SiteData,
              techs: tuple[Technology, ...], demand_charge: bool,
-             interval_s: float = DEMAND_INTERVAL_S) -> SiteProgram:
+             interval_s: float = DEMAND_INTERVAL_S,
+             devices: tuple[bool, bool] = (True, True)) -> SiteProgram:
     """The compiled program of a site, reused while the profiles and the structure (the
     alternative's sites, the number of technologies, a demand charge or not and its
     metering interval) are the same: a sweep over prices, costs or technology data only
     sets its parameters."""
     cache_key = (key, alt, own, data.site, len(techs), demand_charge,
-                 interval_s if demand_charge else None)
+                 interval_s if demand_charge else None, devices)
     program = _PROGRAMS.get(cache_key)
     if program is None:
         program = _PROGRAMS[cache_key] = SiteProgram(data, techs, demand_charge,
-                                                     interval_s)
+                                                     interval_s, devices)
         while len(_PROGRAMS) > PROGRAM_CACHE_SIZE:
             _PROGRAMS.popitem(last=False)
     else:
@@ -711,7 +744,8 @@ def solve_cached(data: SiteData, key: tuple, alt: str, own: tuple[str, ...],
     """One site's program from this process's cache (:func:`_program`) solved for one
     alternative, and the time its building took [s] (a job for the local cores)."""
     t0 = time.perf_counter()
-    program = _program(key, alt, own, data, techs, demand_charge, interval_s)
+    program = _program(key, alt, own, data, techs, demand_charge, interval_s,
+                       (allow_ess, allow_inv))
     build_s = time.perf_counter() - t0
     return program.solve(econ, allow_ess, allow_inv, solver, label), build_s
 
