@@ -18,6 +18,11 @@ in one process, while each worker forked before the compiled network kernel was 
 spent 1.5-2 s loading it). When the pool is first made, the largest job runs here first:
 whatever the jobs share and load on first use (the kernel's machine code) is then loaded
 before the fork, and the workers inherit it.
+
+:func:`submit_runs` starts work on the pool and returns at once (the sizing's programs
+of the alternatives outside the network loop, solved while the loop runs); until its
+results are collected, :func:`map_runs` runs in this process, beside it, instead of
+waiting behind it on the pool.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ from typing import Any
 
 _POOL: concurrent.futures.ProcessPoolExecutor | None = None
 _POOL_SIZE = 0
+_PENDING = 0         # submit_runs' work not yet collected
 
 
 def workers() -> int:
@@ -66,31 +72,98 @@ def map_runs(fn: Callable[..., Any], items: Sequence[tuple], min_work: int = 0
              ) -> list[Any]:
     """``[fn(*item) for item in items]``, on the pool when there is more than one item,
     more than one worker and at least ``min_work`` of work in all (:func:`_size`);
-    results in order, a worker's exception raised here."""
+    results in order, a worker's exception raised here. While work given to
+    :func:`submit_runs` is still on the pool, this runs in-process (beside it), so that
+    it does not wait behind that work."""
     global _POOL, _POOL_SIZE
     n = min(workers(), len(items))
     if (n <= 1 or (min_work > 0 and sum(_size(item) for item in items) < min_work)
-            or _foreign_threads() or "fork" not in multiprocessing.get_all_start_methods()):
+            or _PENDING or not _can_fork()):
         return [fn(*item) for item in items]
     # the longest first, so that the last ones to finish are short
     order = sorted(range(len(items)), key=lambda i: -_size(items[i]))
     done: dict[int, Any] = {}
     if _POOL is None or n > _POOL_SIZE:
-        if _POOL is not None:
-            _POOL.shutdown(wait=False, cancel_futures=True)
-            _POOL = None
         # the largest job here, before the fork: what it loads, the workers inherit
         first = order.pop(0)
         done[first] = fn(*items[first])
         if _foreign_threads():          # the job started a thread: no fork now
             done.update({i: fn(*items[i]) for i in order})
             return [done[i] for i in range(len(items))]
-        _POOL = concurrent.futures.ProcessPoolExecutor(
-            max_workers=n, mp_context=multiprocessing.get_context("fork"))
-        _POOL_SIZE = n
+        _make_pool(n)
+    assert _POOL is not None
     futures = {i: _POOL.submit(fn, *items[i]) for i in order}
     done.update({i: f.result() for i, f in futures.items()})
     return [done[i] for i in range(len(items))]
+
+
+class Pending:
+    """Work started by :func:`submit_runs`: :meth:`result` waits for it (results in
+    order; a worker's exception raised there), :meth:`cancel` drops what has not
+    started. Until either is called, :func:`map_runs` runs its work in-process."""
+
+    def __init__(self, fn: Callable[..., Any], items: Sequence[tuple]) -> None:
+        global _PENDING
+        self._fn, self._items = fn, items
+        self._futures: dict[int, concurrent.futures.Future] | None = None
+        self._out: list[Any] | None = None
+        self._open = False
+        n = min(workers(), len(items))
+        if n > 1 and _can_fork():
+            if _POOL is None or n > _POOL_SIZE:
+                _make_pool(n)
+            assert _POOL is not None
+            order = sorted(range(len(items)), key=lambda i: -_size(items[i]))
+            self._futures = {i: _POOL.submit(fn, *items[i]) for i in order}
+            self._open = True
+            _PENDING += 1
+
+    def _close(self) -> None:
+        global _PENDING
+        if self._open:
+            self._open = False
+            _PENDING -= 1
+
+    def cancel(self) -> None:
+        for f in (self._futures or {}).values():
+            f.cancel()
+        self._close()
+
+    def result(self) -> list[Any]:
+        if self._out is None:
+            if self._futures is None:           # no pool: the work runs here, now
+                self._out = [self._fn(*item) for item in self._items]
+            else:
+                try:
+                    done = {i: f.result() for i, f in self._futures.items()}
+                except BaseException:
+                    self.cancel()
+                    raise
+                self._close()
+                self._out = [done[i] for i in range(len(self._items))]
+        return self._out
+
+
+def submit_runs(fn: Callable[..., Any], items: Sequence[tuple]) -> Pending:
+    """Start ``[fn(*item) for item in items]`` on the pool and return at once (a
+    :class:`Pending`). Meanwhile :func:`map_runs` runs its work in this process, beside
+    it. Where the pool cannot be used (one worker, threads, no fork) the work runs when
+    its results are asked for."""
+    return Pending(fn, items)
+
+
+def _can_fork() -> bool:
+    return not _foreign_threads() and "fork" in multiprocessing.get_all_start_methods()
+
+
+def _make_pool(n: int) -> None:
+    """A new pool of ``n`` forked workers (the old one shut down)."""
+    global _POOL, _POOL_SIZE
+    if _POOL is not None:
+        _POOL.shutdown(wait=False, cancel_futures=True)
+    _POOL = concurrent.futures.ProcessPoolExecutor(
+        max_workers=n, mp_context=multiprocessing.get_context("fork"))
+    _POOL_SIZE = n
 
 
 def _foreign_threads() -> int:

@@ -277,3 +277,34 @@ def test_each_site_steps_by_its_own_device() -> None:
     scales = site_scales(sites, ["A", "B", "C", "D"])
     assert scales == {"A": MIN_PROBE_KW, "B": 650.0, "C": 650.0, "D": 650.0}
     assert site_scales({}, ["A"]) == {"A": MIN_PROBE_KW}
+
+
+def test_alternatives_outside_the_loop_solved_beside_it_are_the_nearest_site_ones(
+        line, sized) -> None:
+    """With only ``reversible`` in the loop, the ``ess`` and ``both`` programs are solved
+    on the pool while the loop runs (essize.workers.submit_runs): their sizes are those of
+    a sizing with nothing in the loop, the loop's plan is the one it gives beside the
+    other loops, and the progress names the stage."""
+    from essize.config import study_with
+    from essize.progress import Recorder
+    from essize.sizing import size
+
+    rec = Recorder()
+    beside = size(study_with(line, {"sizing.network_in_loop": ["reversible"]}),
+                  verify=False, progress=rec)
+    near = size(study_with(line, {"sizing.network_in_loop": []}), verify=False)
+    for alt in ("ess", "both"):
+        assert beside.alternatives[alt].sites.keys() == near.alternatives[alt].sites.keys()
+        for site, sol in near.alternatives[alt].sites.items():
+            other = beside.alternatives[alt].sites[site]
+            np.testing.assert_array_equal(other.energy_kwh, sol.energy_kwh)
+            np.testing.assert_array_equal(other.power_kw, sol.power_kw)
+            assert other.inverter_kw == sol.inverter_kw
+    assert any(s.energy_kwh.sum() > 0 for s in near.alternatives["ess"].sites.values())
+    ours, loop = beside.alternatives["reversible"], sized.alternatives["reversible"]
+    assert {s: o.inverter_kw for s, o in ours.sites.items()} == pytest.approx(
+        {s: o.inverter_kw for s, o in loop.sites.items()}, rel=1e-9)
+    assert rec.stages[rec.stages.index("sizing: the sites' programs") + 1] \
+        == "reversible: network-consistent sizing, iterations"
+    assert "sizing: the sites' programs of ess, both (solved beside the loop)" in rec.stages
+    assert list(beside.alternatives) == ["none", "ess", "reversible", "both"]

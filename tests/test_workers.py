@@ -106,3 +106,83 @@ def test_a_dask_worker_runs_in_process_and_others_do_not_import_distributed(monk
     monkeypatch.delitem(sys.modules, "distributed")
     assert workers.workers() == cores
     assert "distributed" not in sys.modules
+
+
+_SUBMIT_SCRIPT = """
+import json, os, sys, types
+import numpy as np
+from essize import workers
+
+def job(scale, fleet):
+    return os.getpid(), float(fleet.km.sum()) * scale
+
+def fails(scale, fleet):
+    raise ValueError(f"job {scale}")
+
+if __name__ == "__main__":
+    items = [(2.0, types.SimpleNamespace(km=np.ones(n))) for n in (300, 1000, 200)]
+    pending = workers.submit_runs(job, items)
+    beside = workers.map_runs(job, items)         # while it runs: in this process
+    during = workers._PENDING
+    done = pending.result()
+    again = pending.result()
+    after = workers.map_runs(job, items)          # collected: the pool again
+    bad = workers.submit_runs(fails, items)
+    try:
+        bad.result()
+        raised = ""
+    except ValueError as exc:
+        raised = str(exc)
+    dropped = workers.submit_runs(job, items)
+    dropped.cancel()
+    print(json.dumps({"pid": os.getpid(), "beside": beside, "during": during, "done": done,
+                      "again": again, "after": after, "raised": raised,
+                      "left": workers._PENDING}))
+"""
+
+
+@pytest.mark.skipif("fork" not in __import__("multiprocessing").get_all_start_methods(),
+                    reason="no fork here")
+def test_submitted_work_runs_on_the_pool_while_map_runs_stays_in_process(tmp_path):
+    """submit_runs starts work on the pool and returns at once; map_runs meanwhile runs
+    its own work in this process (it would wait behind the pool's); the results come in
+    order, once; a worker's exception is raised at result(); cancel() and a collected
+    result leave nothing pending (a fresh one-thread process, as in the test above)."""
+    import json
+    import subprocess
+
+    script = tmp_path / "submit.py"
+    script.write_text(_SUBMIT_SCRIPT, encoding="utf-8")
+    env = {**os.environ, "ESSIZE_WORKERS": "2",
+           "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT),
+                                                       os.environ.get("PYTHONPATH")]))}
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         env=env, timeout=120, check=False)
+    assert out.returncode == 0, out.stderr
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    me = res["pid"]
+    assert [v for _, v in res["done"]] == [600.0, 2000.0, 400.0]     # in order
+    assert all(pid != me for pid, _ in res["done"])                  # on the pool
+    assert res["again"] == res["done"]
+    assert res["during"] == 1
+    assert [pid for pid, _ in res["beside"]] == [me] * 3             # beside it, here
+    assert [v for _, v in res["beside"]] == [600.0, 2000.0, 400.0]
+    assert all(pid != me for pid, _ in res["after"])                 # the pool again
+    assert res["raised"].startswith("job ")
+    assert res["left"] == 0
+
+
+def test_submitted_work_without_a_pool_runs_when_asked_for(monkeypatch):
+    monkeypatch.setenv("ESSIZE_WORKERS", "1")
+    calls: list[int] = []
+
+    def job(k: int) -> int:
+        calls.append(k)
+        return 10 * k
+
+    pending = workers.submit_runs(job, [(1,), (2,), (3,)])
+    assert calls == []                      # nothing yet
+    assert workers._PENDING == 0            # and map_runs is not held to this process
+    assert pending.result() == [10, 20, 30]
+    assert pending.result() == [10, 20, 30]
+    assert calls == [1, 2, 3]               # once

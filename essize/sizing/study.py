@@ -6,6 +6,7 @@ the loop (:mod:`essize.sizing.coupling`), compared, the best chosen and verified
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -37,7 +38,7 @@ from essize.sizing.verification import (
     supply_energy,
     verify_sizing,
 )
-from essize.workers import map_runs
+from essize.workers import map_runs, submit_runs
 
 BEST_TIE_EUR = 1.0   # alternatives within this of each other a year are a tie [EUR/yr]
 
@@ -222,54 +223,44 @@ def size(study: Study, solver: str = DEFAULT_SOLVER, verify: bool = True,
     solver = solver.upper()
     sites, ess_sites, inv_sites = _sites(study)
     prof = prof or profile_cached(study, sites, progress=bar)
-    key = physics_key(study, sites)
     forward_ac, _, forward_dc = supply_energy(prof)
     econ = dataclasses.replace(Economics.from_sizing(study),
                                ac_per_dc=forward_ac / forward_dc if forward_dc > 0 else 1.0)
-    techs = tuple(study.sizing.technologies)
-    demand_charge = study.sizing.demand_charge_eur_per_kw_year > 0
-    interval_s = study.sizing.demand_interval_min * 60.0
-    results: dict[str, dict[str, SiteSolution]] = {}
-    site_data: dict[str, dict[str, SiteData]] = {}
     stats = {"name": solver, "status": cp.OPTIMAL, "iterations": 0, "solve_time_s": 0.0,
              "problems": 0, "build_time_s": 0.0}
-    def solve_among(alt: str, own: list[str]) -> tuple[dict[str, SiteSolution],
-                                                       dict[str, SiteData]]:
-        chosen = sites[sites["site"].isin(own)]
-        windows = profile_windows(reattribute(prof, chosen))
-        sols, datas, jobs = {}, {}, []
-        for site in chosen["site"]:
-            allow_ess = site in ess_sites and alt != "reversible"
-            allow_inv = site in inv_sites and alt != "ess"
-            data = datas[site] = SiteData.from_windows(site, windows[site], allow_ess)
-            if data.n_steps == 0:
-                sols[site] = _nothing(site, techs)
-                continue
-            jobs.append((data, key, alt, tuple(own), techs, demand_charge, econ, allow_ess,
-                         allow_inv, solver, f"study {name}, site {site}, alternative {alt}",
-                         interval_s))
-        # the sites' programs are independent: on the local cores (each process keeps its
-        # compiled programs for the next study with the same profiles)
-        for (data, *_), (sol, build_s) in zip(jobs, map_runs(solve_cached, jobs),
-                                              strict=True):
-            sols[data.site] = sol
-            stats["build_time_s"] += build_s
-            stats["iterations"] += sol.iterations
-            stats["solve_time_s"] += sol.solve_time_s
-            stats["problems"] += 1
-        return {s: sols[s] for s in chosen["site"]}, datas
-
-    bar.stage("sizing: the sites' programs", total=len(study.sizing.alternatives))
-    for alt in study.sizing.alternatives:
-        own = {"none": [], "ess": ess_sites, "reversible": inv_sites,
-               "both": list(dict.fromkeys([*ess_sites, *inv_sites]))}[alt]
-        results[alt], site_data[alt] = solve_among(alt, own) if own else ({}, {})
+    programs = _SitePrograms(study, solver, prof, sites, ess_sites, inv_sites,
+                             physics_key(study, sites), econ, stats)
+    # the sites' programs are independent: on the local cores (each process keeps its
+    # compiled programs for the next study with the same profiles). With the network in
+    # the loop, the alternatives the loops do not start from are solved on the pool
+    # while the loops run (their simulations and small programs run in this process)
+    in_loop = [a for a in study.sizing.network_in_loop if a in study.sizing.alternatives]
+    first = [a for a in study.sizing.alternatives if a in in_loop or a == "none"] \
+        if in_loop else list(study.sizing.alternatives)
+    rest = [a for a in study.sizing.alternatives if a not in first]
+    bar.stage("sizing: the sites' programs", total=len(first))
+    for alt in first:
+        programs.solve(alt)
         bar.advance()
-    alts = {a: AlternativeResult(a, results[a], econ) for a in study.sizing.alternatives}
-    in_loop = [a for a in study.sizing.network_in_loop if a in alts]
+    later = [(alt, programs.submit(alt)) for alt in rest]
+    results, site_data = programs.results, programs.site_data
+    alts = {a: AlternativeResult(a, results[a], econ) for a in first}
     if in_loop:
-        coupled = _couple_all(study, alts, in_loop, ess_sites, inv_sites, prof, econ,
-                              solver, stats, bar)
+        try:
+            coupled = _couple_all(study, alts, in_loop, ess_sites, inv_sites, prof, econ,
+                                  solver, stats, bar)
+        except BaseException:
+            for _, pending in later:       # the loop's error is the one reported
+                pending.cancel()
+            raise
+        if later:
+            bar.stage("sizing: the sites' programs of " + ", ".join(rest)
+                      + " (solved beside the loop)", total=len(later))
+        for _, pending in later:
+            pending.result()
+            bar.advance()
+        alts.update({a: AlternativeResult(a, results[a], econ) for a in rest})
+        alts = {a: alts[a] for a in study.sizing.alternatives}
         alts.update({a: c.alternative for a, c in coupled.items()})
         site_data.update({a: c.site_data for a, c in coupled.items()})
         taken = (_substitute_both(alts, econ) if "both" in alts and "both" not in coupled
@@ -293,6 +284,87 @@ def size(study: Study, solver: str = DEFAULT_SOLVER, verify: bool = True,
     verification, checked = (verify_sizing(study, alts, best, sites, prof, keep=True)
                              if verify else (None, None))
     return SizingResult(study, alts, best, stats, verification, site_data, prof, checked)
+
+
+@dataclass
+class _SitePrograms:
+    """The nearest-site programs of a study's alternatives (every candidate site's, on the
+    local cores: :func:`essize.sizing.program.solve_cached`); the solutions and site data
+    gathered in ``results`` and ``site_data`` per alternative, the solver's statistics in
+    ``stats``."""
+
+    study: Study
+    solver: str
+    prof: ProfileResult
+    sites: pd.DataFrame
+    ess_sites: list[str]
+    inv_sites: list[str]
+    key: tuple
+    econ: Economics
+    stats: dict[str, Any]
+    results: dict[str, dict[str, SiteSolution]] = field(default_factory=dict)
+    site_data: dict[str, dict[str, SiteData]] = field(default_factory=dict)
+
+    def solve(self, alt: str) -> None:
+        """Solve an alternative's programs now."""
+        collect, jobs = self._jobs(alt)
+        collect(map_runs(solve_cached, jobs))
+
+    def submit(self, alt: str) -> _Later:
+        """Start an alternative's programs on the pool (:func:`essize.workers.submit_runs`)
+        and return at once."""
+        collect, jobs = self._jobs(alt)
+        return _Later(submit_runs(solve_cached, jobs), collect)
+
+    def _jobs(self, alt: str) -> tuple[Any, list[tuple]]:
+        """An alternative's programs as jobs, and the function that gathers their
+        results."""
+        study, techs = self.study, tuple(self.study.sizing.technologies)
+        own = {"none": [], "ess": self.ess_sites, "reversible": self.inv_sites,
+               "both": list(dict.fromkeys([*self.ess_sites, *self.inv_sites]))}[alt]
+        chosen = self.sites[self.sites["site"].isin(own)]
+        windows = profile_windows(reattribute(self.prof, chosen)) if own else {}
+        sols, datas, jobs = {}, {}, []
+        name = study.name or "<study>"
+        for site in chosen["site"]:
+            allow_ess = site in self.ess_sites and alt != "reversible"
+            allow_inv = site in self.inv_sites and alt != "ess"
+            data = datas[site] = SiteData.from_windows(site, windows[site], allow_ess)
+            if data.n_steps == 0:
+                sols[site] = _nothing(site, techs)
+                continue
+            jobs.append((data, self.key, alt, tuple(own), techs,
+                         study.sizing.demand_charge_eur_per_kw_year > 0, self.econ,
+                         allow_ess, allow_inv, self.solver,
+                         f"study {name}, site {site}, alternative {alt}",
+                         study.sizing.demand_interval_min * 60.0))
+
+        def collect(done: list[tuple[SiteSolution, float]]) -> None:
+            for (data, *_), (sol, build_s) in zip(jobs, done, strict=True):
+                sols[data.site] = sol
+                self.stats["build_time_s"] += build_s
+                self.stats["iterations"] += sol.iterations
+                self.stats["solve_time_s"] += sol.solve_time_s
+                self.stats["problems"] += 1
+            self.results[alt] = {s: sols[s] for s in chosen["site"]}
+            self.site_data[alt] = datas
+
+        return collect, jobs
+
+
+@dataclass
+class _Later:
+    """Programs started on the pool: :meth:`result` waits for them and gathers them into
+    their :class:`_SitePrograms`; :meth:`cancel` drops them."""
+
+    pending: Any                  # essize.workers.Pending
+    collect: Callable[[list[Any]], None]
+
+    def result(self) -> None:
+        self.collect(self.pending.result())
+
+    def cancel(self) -> None:
+        self.pending.cancel()
 
 
 def _verifying(progress: Any, verify: bool) -> None:
