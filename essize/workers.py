@@ -39,7 +39,7 @@ from typing import Any
 
 _POOL: concurrent.futures.ProcessPoolExecutor | None = None
 _POOL_SIZE = 0
-_PENDING = 0         # submit_runs' work not yet collected
+_PENDING: set[Pending] = set()      # submit_runs' work not yet collected
 
 
 def workers() -> int:
@@ -73,12 +73,12 @@ def map_runs(fn: Callable[..., Any], items: Sequence[tuple], min_work: int = 0
     """``[fn(*item) for item in items]``, on the pool when there is more than one item,
     more than one worker and at least ``min_work`` of work in all (:func:`_size`);
     results in order, a worker's exception raised here. While work given to
-    :func:`submit_runs` is still on the pool, this runs in-process (beside it), so that
-    it does not wait behind that work."""
+    :func:`submit_runs` is still running on the pool, this runs in-process (beside it),
+    so that it does not wait behind that work."""
     global _POOL, _POOL_SIZE
     n = min(workers(), len(items))
     if (n <= 1 or (min_work > 0 and sum(_size(item) for item in items) < min_work)
-            or _PENDING or not _can_fork()):
+            or _busy() or not _can_fork()):
         return [fn(*item) for item in items]
     # the longest first, so that the last ones to finish are short
     order = sorted(range(len(items)), key=lambda i: -_size(items[i]))
@@ -103,11 +103,9 @@ class Pending:
     started. Until either is called, :func:`map_runs` runs its work in-process."""
 
     def __init__(self, fn: Callable[..., Any], items: Sequence[tuple]) -> None:
-        global _PENDING
         self._fn, self._items = fn, items
         self._futures: dict[int, concurrent.futures.Future] | None = None
         self._out: list[Any] | None = None
-        self._open = False
         n = min(workers(), len(items))
         if n > 1 and _can_fork():
             if _POOL is None or n > _POOL_SIZE:
@@ -115,14 +113,14 @@ class Pending:
             assert _POOL is not None
             order = sorted(range(len(items)), key=lambda i: -_size(items[i]))
             self._futures = {i: _POOL.submit(fn, *items[i]) for i in order}
-            self._open = True
-            _PENDING += 1
+            _PENDING.add(self)
+
+    def running(self) -> bool:
+        """Whether some of the work has not finished yet."""
+        return any(not f.done() for f in (self._futures or {}).values())
 
     def _close(self) -> None:
-        global _PENDING
-        if self._open:
-            self._open = False
-            _PENDING -= 1
+        _PENDING.discard(self)
 
     def cancel(self) -> None:
         for f in (self._futures or {}).values():
@@ -150,6 +148,11 @@ def submit_runs(fn: Callable[..., Any], items: Sequence[tuple]) -> Pending:
     it. Where the pool cannot be used (one worker, threads, no fork) the work runs when
     its results are asked for."""
     return Pending(fn, items)
+
+
+def _busy() -> bool:
+    """Whether work given to :func:`submit_runs` is still running on the pool."""
+    return any(pending.running() for pending in list(_PENDING))
 
 
 def _can_fork() -> bool:

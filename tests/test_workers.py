@@ -109,22 +109,27 @@ def test_a_dask_worker_runs_in_process_and_others_do_not_import_distributed(monk
 
 
 _SUBMIT_SCRIPT = """
-import json, os, sys, types
+import json, os, sys, time, types
 import numpy as np
 from essize import workers
 
 def job(scale, fleet):
     return os.getpid(), float(fleet.km.sum()) * scale
 
+def slow(scale, fleet):
+    time.sleep(1.0)
+    return job(scale, fleet)
+
 def fails(scale, fleet):
     raise ValueError(f"job {scale}")
 
 if __name__ == "__main__":
     items = [(2.0, types.SimpleNamespace(km=np.ones(n))) for n in (300, 1000, 200)]
-    pending = workers.submit_runs(job, items)
+    pending = workers.submit_runs(slow, items)
     beside = workers.map_runs(job, items)         # while it runs: in this process
-    during = workers._PENDING
+    during = workers._busy()
     done = pending.result()
+    finished = workers._busy()
     again = pending.result()
     after = workers.map_runs(job, items)          # collected: the pool again
     bad = workers.submit_runs(fails, items)
@@ -136,8 +141,8 @@ if __name__ == "__main__":
     dropped = workers.submit_runs(job, items)
     dropped.cancel()
     print(json.dumps({"pid": os.getpid(), "beside": beside, "during": during, "done": done,
-                      "again": again, "after": after, "raised": raised,
-                      "left": workers._PENDING}))
+                      "again": again, "after": after, "raised": raised, "finished": finished,
+                      "left": len(workers._PENDING)}))
 """
 
 
@@ -145,7 +150,8 @@ if __name__ == "__main__":
                     reason="no fork here")
 def test_submitted_work_runs_on_the_pool_while_map_runs_stays_in_process(tmp_path):
     """submit_runs starts work on the pool and returns at once; map_runs meanwhile runs
-    its own work in this process (it would wait behind the pool's); the results come in
+    its own work in this process (it would wait behind the pool's) while that work
+    runs, and on the pool again once it has finished; the results come in
     order, once; a worker's exception is raised at result(); cancel() and a collected
     result leave nothing pending (a fresh one-thread process, as in the test above)."""
     import json
@@ -164,7 +170,8 @@ def test_submitted_work_runs_on_the_pool_while_map_runs_stays_in_process(tmp_pat
     assert [v for _, v in res["done"]] == [600.0, 2000.0, 400.0]     # in order
     assert all(pid != me for pid, _ in res["done"])                  # on the pool
     assert res["again"] == res["done"]
-    assert res["during"] == 1
+    assert res["during"] is True
+    assert res["finished"] is False
     assert [pid for pid, _ in res["beside"]] == [me] * 3             # beside it, here
     assert [v for _, v in res["beside"]] == [600.0, 2000.0, 400.0]
     assert all(pid != me for pid, _ in res["after"])                 # the pool again
@@ -182,7 +189,7 @@ def test_submitted_work_without_a_pool_runs_when_asked_for(monkeypatch):
 
     pending = workers.submit_runs(job, [(1,), (2,), (3,)])
     assert calls == []                      # nothing yet
-    assert workers._PENDING == 0            # and map_runs is not held to this process
+    assert not workers._busy()              # and map_runs is not held to this process
     assert pending.result() == [10, 20, 30]
     assert pending.result() == [10, 20, 30]
     assert calls == [1, 2, 3]               # once
