@@ -308,3 +308,46 @@ def test_alternatives_outside_the_loop_solved_beside_it_are_the_nearest_site_one
         == "reversible: network-consistent sizing, iterations"
     assert "sizing: the sites' programs of ess, both (solved beside the loop)" in rec.stages
     assert list(beside.alternatives) == ["none", "ess", "reversible", "both"]
+
+
+def test_a_loaded_inverter_program_equals_one_built_for_its_data() -> None:
+    """The coupling loop's inverter programs are built once per site and capacity, and
+    each probe's data loaded into them (essize.sizing.program._loaded): solved for a
+    second data set (fewer surplus steps than the first, in the same capacity), the
+    loaded program gives the sizes and flows of a program built for those data; data
+    beyond its capacity are refused."""
+    from essize.sizing import Bounds, SiteData, SiteProgram
+    from essize.sizing.program import _LOADED, _loaded
+    from tests.test_sizing import econ, tech
+
+    rng = np.random.default_rng(5)
+
+    def site(n_on: int) -> SiteData:
+        a = np.zeros(60)
+        a[rng.choice(60, n_on, replace=False)] = rng.uniform(100.0, 900.0, n_on)
+        return SiteData.from_windows("S1", [{
+            "scenario": "b", "period": "p", "weight": 3.6e5, "dt_s": 1.0,
+            "surplus_kw": a, "demand_kw": np.zeros(60),
+            "absorb_factor": rng.uniform(-0.4, 0.1, 60),
+            "discharge_factor": np.ones(60)}], storage=False)
+
+    t = tech()
+    e = econ([t], price=0.1, export=0.08, a_inv=120.0, eta_inv=0.97)
+    zero = np.zeros(1)
+    region = Bounds(zero, zero, zero, zero, 150.0, 700.0)
+    _LOADED.clear()
+    first, second = site(30), site(26)
+    program = _loaded(first, (t,), False)
+    assert program.capacity >= 30
+    program.solve(e, False, True, bounds=region)
+    assert _loaded(second, (t,), False) is program            # the same, data loaded
+    loaded = program.solve(e, False, True, bounds=region)
+    built = SiteProgram(second, (t,), False, devices=(False, True)).solve(
+        e, False, True, bounds=region)
+    assert 150.0 < built.inverter_kw < 700.0      # inside the region: not a bound's value
+    for name in ("inverter_kw", "taken_kwh_per_year", "exported_kwh_per_year",
+                 "drawn_fall_kwh_per_year"):
+        assert getattr(loaded, name) == pytest.approx(getattr(built, name), rel=1e-6), name
+    with pytest.raises(ValueError, match="do not fit"):
+        program.load(site(program.capacity + 1))
+    _LOADED.clear()

@@ -71,6 +71,7 @@ without rebuilding.
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import sys
 import time
@@ -307,6 +308,10 @@ class SiteProgram:
     # the devices the program can size (ESS, inverter): the variables of the others are
     # left out (a smaller program, the same optimum as the full one with them excluded)
     devices: tuple[bool, bool] = (True, True)
+    # an inverter-only program with the network's values: its data are parameters over
+    # this many steps (0: constants), so that :meth:`load` takes another data set of the
+    # site (the coupling loop's next probe) without building the program again
+    capacity: int = 0
     problem: cp.Problem = field(init=False, repr=False)
     par: dict[str, cp.Parameter] = field(init=False, repr=False)
     planes: list = field(init=False, repr=False)       # per technology (A, B) parameters
@@ -314,72 +319,33 @@ class SiteProgram:
 
     def __post_init__(self) -> None:
         d, n_k = self.data, len(self.techs)
-        sur = d.surplus_kw > 0
-        i_s, i_d = np.flatnonzero(sur), np.flatnonzero(~sur)
-        n_s, n_d = max(len(i_s), 1), max(len(i_d), 1)
-        runs = _runs(d, sur)                    # run index of every kept step
-        n_r = max(int(runs.max()) + 1 if d.n_steps else 1, 1)
-        self._index = (i_s, i_d)
-        s_mw = d.surplus_kw[i_s] / 1e3 if len(i_s) else np.zeros(1)
-        self._surplus_mw = s_mw
-        q_mw = d.demand_kw[i_d] / 1e3 if len(i_d) else np.zeros(1)
-        wh = d.weight * d.hours                  # year-hours per step [h/yr]
-        self._wh = (wh[i_s] if len(i_s) else np.zeros(1), wh[i_d] if len(i_d) else
-                    np.zeros(1))
-        if d.absorb_factor is not None:   # year-hours x value per kWh, per step [h/yr]
-            self._factors = (
-                (wh * d.absorb_factor)[i_s] if len(i_s) else np.zeros(1),
-                (wh * d.discharge_factor)[i_d] if len(i_d) else np.zeros(1))
-        h_max = float(d.hours.max()) if d.n_steps else 1.0
-        # run sums of h / h_max over the surplus and the demand steps
-        a_s = _run_sum(runs[i_s], d.hours[i_s] / h_max, n_r, n_s)
-        a_d = _run_sum(runs[i_d], d.hours[i_d] / h_max, n_r, n_d)
-        nxt = _next_run(d, runs, n_r)
-        shift = sp.csr_matrix((np.ones(n_r), (np.arange(n_r), nxt)), shape=(n_r, n_r)) \
-            - sp.eye(n_r, format="csr")
+        has_ess, has_inv = self.devices
+        if not (has_ess or has_inv):
+            raise ValueError(f"site {d.site}: a program needs an ESS or an inverter to size")
+        if self.capacity and (has_ess or d.absorb_factor is None):
+            raise ValueError("only an inverter's program with the network's values holds "
+                             "its data as parameters (capacity)")
+        self._derive(d)
+        i_s, i_d = self._index
+        n_s, n_d = max(len(i_s), 1, self.capacity), max(len(i_d), 1)
+        self._shape = (n_s, n_d)
+        s_mw = self._surplus_mw
         par = {name: cp.Parameter(shape, nonneg=True, name=name) for name, shape in (
             ("price", ()), ("export_value", ()), ("om_e", n_k), ("a_p", n_k),
             ("a_inv", ()), ("eta_c_h", n_k), ("inv_eta_d_h", n_k), ("soc_min", n_k),
             ("soc_max", n_k), ("c_rate", n_k), ("e_max", n_k), ("p_max", n_k),
             ("inv_max", ()), ("demand_charge", ()), ("e_min", n_k), ("p_min", n_k),
             ("inv_min", ()), ("x_slope", n_s), ("x_floor", n_s))}
-        has_ess, has_inv = self.devices
-        if not (has_ess or has_inv):
-            raise ValueError(f"site {d.site}: a program needs an ESS or an inverter to size")
+        self.par = par
+        self._h_max = float(d.hours.max()) if d.n_steps else 1.0
         var: dict[str, cp.Variable] = {}
         cons: list[cp.Constraint] = []
         absorbed, discharged_mw = None, None       # per kept step [MW]
         cost, value = [], []                       # the objective's terms [kEUR/yr]
-        wh_s, wh_d = self._wh
-        planes: list = []
+        wh_s = self._wh[0]
+        self.planes = []
         if has_ess:
-            e_cap = var["E"] = cp.Variable(n_k, nonneg=True, name="E")
-            p_cap = var["P"] = cp.Variable(n_k, nonneg=True, name="P")
-            c = var["c"] = cp.Variable((n_s, n_k), nonneg=True, name="c")
-            dis = var["d"] = cp.Variable((n_d, n_k), nonneg=True, name="d")
-            e = var["e"] = cp.Variable((n_r, n_k), nonneg=True, name="e")
-            absorbed, discharged_mw = cp.sum(c, axis=1), cp.sum(dis, axis=1)
-            cons += [discharged_mw <= q_mw, e_cap <= par["e_max"], p_cap <= par["p_max"],
-                     e_cap >= par["e_min"], p_cap >= par["p_min"],
-                     p_cap <= cp.multiply(par["c_rate"], e_cap)]
-            for k in range(n_k):
-                cons += [c[:, k] <= p_cap[k], dis[:, k] <= p_cap[k],
-                         e[:, k] >= par["soc_min"][k] * e_cap[k],
-                         e[:, k] <= par["soc_max"][k] * e_cap[k],
-                         shift @ e[:, k] == par["eta_c_h"][k] * (a_s @ c[:, k])
-                         - par["inv_eta_d_h"][k] * (a_d @ dis[:, k])]
-            # MWh/yr per technology: a variable, so that the replacement's planes below
-            # share one dense row of the constraint matrix (not one each)
-            discharged = cp.Variable(n_k, name="discharged")
-            cons.append(discharged == wh_d @ dis)
-            # the energy part's replacement: the largest of its planes (replacement_planes)
-            planes = [(cp.Parameter(N_PLANES, name=f"rep_a{k}"),
-                       cp.Parameter(N_PLANES, name=f"rep_b{k}")) for k in range(n_k)]
-            cost += [cp.sum(cp.hstack([cp.max(a * e_cap[k] + b * discharged[k])
-                                       for k, (a, b) in enumerate(planes)])),
-                     par["om_e"] @ e_cap, par["a_p"] @ p_cap]
-            if d.absorb_factor is None:
-                value.append(par["price"] * cp.sum(discharged))
+            absorbed, discharged_mw = self._storage(var, cons, cost, value)
         if has_inv:
             inv = var["P_inv"] = cp.Variable(nonneg=True, name="P_inv")
             x = var["x"] = cp.Variable(n_s, nonneg=True, name="x")
@@ -390,9 +356,19 @@ class SiteProgram:
                 # floor on its intake (zero but in a trust region, see prepare)
                 cons.append(x >= cp.multiply(par["x_slope"], inv) + par["x_floor"])
             cost.append(par["a_inv"] * inv)
-            value.append(par["export_value"] * (wh_s @ x))
-        cons.append(absorbed <= s_mw)      # surplus: charged, exported, the rest burnt
-        if d.absorb_factor is not None:     # the network's measured value of each step's flows
+        if self.capacity:
+            # the data as parameters (load): each step's surplus [MW] and the value of a
+            # MW the inverter takes there, price x factor + export value, x year-hours
+            par["surplus"] = cp.Parameter(n_s, nonneg=True, name="surplus")
+            par["x_value"] = cp.Parameter(n_s, name="x_value")
+            cons.append(absorbed <= par["surplus"])
+            value.append(par["x_value"] @ x)
+        else:
+            if has_inv:
+                value.append(par["export_value"] * (wh_s @ x))
+            cons.append(absorbed <= s_mw)   # surplus: charged, exported, the rest burnt
+        if d.absorb_factor is not None and not self.capacity:
+            # the network's measured value of each step's flows
             f_a, f_d = self._factors
             value.append(par["price"] * (f_a @ absorbed))
             if discharged_mw is not None:
@@ -413,12 +389,72 @@ class SiteProgram:
         # each kept step's absorbed and discharged power [MW] (the joint program's terms;
         # None: the site does not discharge)
         self.flows = (absorbed, discharged_mw)
-        self._shape = (n_s, n_d)
         self.problem = cp.Problem(cp.Minimize(objective), cons)
-        self.planes = planes
-        self.par = par
         self.var = var
-        self._h_max = h_max
+
+    def _storage(self, var: dict[str, cp.Variable], cons: list, cost: list, value: list
+                 ) -> tuple[cp.Expression, cp.Expression]:
+        """The storage's variables, constraints and objective terms (added to ``var``,
+        ``cons``, ``cost`` and ``value``): each kept step's charged and discharged power
+        [MW]. The stored energy per run start (the class docstring)."""
+        d, par, n_k = self.data, self.par, len(self.techs)
+        i_s, i_d = self._index
+        n_s, n_d = self._shape
+        runs = _runs(d, d.surplus_kw > 0)       # run index of every kept step
+        n_r = max(int(runs.max()) + 1 if d.n_steps else 1, 1)
+        h_max = self._h_max
+        # run sums of h / h_max over the surplus and the demand steps
+        a_s = _run_sum(runs[i_s], d.hours[i_s] / h_max, n_r, n_s)
+        a_d = _run_sum(runs[i_d], d.hours[i_d] / h_max, n_r, n_d)
+        nxt = _next_run(d, runs, n_r)
+        shift = sp.csr_matrix((np.ones(n_r), (np.arange(n_r), nxt)), shape=(n_r, n_r)) \
+            - sp.eye(n_r, format="csr")
+        e_cap = var["E"] = cp.Variable(n_k, nonneg=True, name="E")
+        p_cap = var["P"] = cp.Variable(n_k, nonneg=True, name="P")
+        c = var["c"] = cp.Variable((n_s, n_k), nonneg=True, name="c")
+        dis = var["d"] = cp.Variable((n_d, n_k), nonneg=True, name="d")
+        e = var["e"] = cp.Variable((n_r, n_k), nonneg=True, name="e")
+        charged, discharged_mw = cp.sum(c, axis=1), cp.sum(dis, axis=1)
+        cons += [discharged_mw <= self._demand_mw, e_cap <= par["e_max"],
+                 p_cap <= par["p_max"], e_cap >= par["e_min"], p_cap >= par["p_min"],
+                 p_cap <= cp.multiply(par["c_rate"], e_cap)]
+        for k in range(n_k):
+            cons += [c[:, k] <= p_cap[k], dis[:, k] <= p_cap[k],
+                     e[:, k] >= par["soc_min"][k] * e_cap[k],
+                     e[:, k] <= par["soc_max"][k] * e_cap[k],
+                     shift @ e[:, k] == par["eta_c_h"][k] * (a_s @ c[:, k])
+                     - par["inv_eta_d_h"][k] * (a_d @ dis[:, k])]
+        # MWh/yr per technology: a variable, so that the replacement's planes below share
+        # one dense row of the constraint matrix (not one each)
+        discharged = cp.Variable(n_k, name="discharged")
+        cons.append(discharged == self._wh[1] @ dis)
+        # the energy part's replacement: the largest of its planes (replacement_planes)
+        self.planes = [(cp.Parameter(N_PLANES, name=f"rep_a{k}"),
+                        cp.Parameter(N_PLANES, name=f"rep_b{k}")) for k in range(n_k)]
+        cost += [cp.sum(cp.hstack([cp.max(a * e_cap[k] + b * discharged[k])
+                                   for k, (a, b) in enumerate(self.planes)])),
+                 par["om_e"] @ e_cap, par["a_p"] @ p_cap]
+        if d.absorb_factor is None:
+            value.append(par["price"] * cp.sum(discharged))
+        return charged, discharged_mw
+
+    def _derive(self, d: SiteData) -> None:
+        """What the program and its solution take from the site's data: the surplus and
+        the demand steps, their powers [MW], year-hours [h/yr] and values, and the
+        bounds of set_values."""
+        sur = d.surplus_kw > 0
+        i_s, i_d = np.flatnonzero(sur), np.flatnonzero(~sur)
+        self._index = (i_s, i_d)
+        s_mw = d.surplus_kw[i_s] / 1e3 if len(i_s) else np.zeros(1)
+        q_mw = d.demand_kw[i_d] / 1e3 if len(i_d) else np.zeros(1)
+        self._surplus_mw, self._demand_mw = s_mw, q_mw
+        wh = d.weight * d.hours                  # year-hours per step [h/yr]
+        self._wh = (wh[i_s] if len(i_s) else np.zeros(1), wh[i_d] if len(i_d) else
+                    np.zeros(1))
+        if d.absorb_factor is not None:   # year-hours x value per kWh, per step [h/yr]
+            self._factors = (
+                (wh * d.absorb_factor)[i_s] if len(i_s) else np.zeros(1),
+                (wh * d.discharge_factor)[i_d] if len(i_d) else np.zeros(1))
         # the most energy any window offers to store [MWh] (a bound for E, see set_values)
         win = np.repeat(np.arange(len(d.windows)), d.windows["steps"].to_numpy()) \
             if d.n_steps else np.zeros(0, dtype=int)
@@ -426,6 +462,18 @@ class SiteProgram:
                               minlength=max(len(d.windows), 1))
         self._tops = (max(float(s_mw.max()), float(q_mw.max()), 1e-3), float(s_mw.max()),
                       max(float(offered.max()), 1e-6))
+
+    def load(self, data: SiteData) -> None:
+        """Another data set of the same site into a program built with a ``capacity``
+        (its data are parameters, set with the alternative's): no program is built."""
+        if not self.capacity:
+            raise ValueError("only a program built with a capacity loads new data")
+        if max(int((data.surplus_kw > 0).sum()), 1) > self.capacity or \
+                data.absorb_factor is None:
+            raise ValueError(f"site {data.site}: {int((data.surplus_kw > 0).sum())} steps "
+                             f"do not fit a program of {self.capacity}")
+        self.data = data
+        self._derive(data)
 
     def set_values(self, econ: Economics, allow_ess: bool, allow_inv: bool) -> None:
         """Set every parameter (units scaled to MW, MWh, kEUR: EUR/kWh = kEUR/MWh)."""
@@ -467,6 +515,15 @@ class SiteProgram:
         par["inv_min"].value = 0.0
         par["x_slope"].value = np.zeros(par["x_slope"].shape)
         par["x_floor"].value = np.zeros(par["x_floor"].shape)
+        if self.capacity:          # the data (load), the steps beyond them offer nothing
+            f_a, _ = self._factors
+            par["surplus"].value = self._padded(self._surplus_mw)
+            par["x_value"].value = self._padded(par["price"].value * f_a
+                                                + par["export_value"].value * self._wh[0])
+
+    def _padded(self, v: np.ndarray) -> np.ndarray:
+        """A surplus steps' vector with zeros for the program's further steps."""
+        return np.concatenate([v, np.zeros(self._shape[0] - len(v))])
 
     def prepare(self, econ: Economics, allow_ess: bool, allow_inv: bool,
                 bounds: Bounds | None = None) -> None:
@@ -500,8 +557,8 @@ class SiteProgram:
         a = self._surplus_mw
         f_lo, f_hi = np.minimum(a, lo), np.minimum(a, hi)
         slope = np.zeros_like(a) if hi - lo < FLOOR_MIN_MW else (f_hi - f_lo) / (hi - lo)
-        self.par["x_slope"].value = slope
-        self.par["x_floor"].value = np.maximum(f_lo - slope * lo, 0.0)
+        self.par["x_slope"].value = self._padded(slope)
+        self.par["x_floor"].value = self._padded(np.maximum(f_lo - slope * lo, 0.0))
 
     def solve(self, econ: Economics, allow_ess: bool, allow_inv: bool,
               solver: str = DEFAULT_SOLVER, label: str = "",
@@ -707,8 +764,46 @@ def solve_site(data: SiteData, techs: tuple[Technology, ...], demand_charge: boo
                bounds: Sequence[Bounds | None]) -> list[SiteSolution]:
     """One site's program built and solved once per entry of ``bounds`` (a job for the
     local cores, :func:`essize.workers.map_runs`: its arguments and results pickle)."""
-    program = SiteProgram(data, techs, demand_charge, devices=(allow_ess, allow_inv))
+    if (allow_ess, allow_inv) == (False, True) and data.absorb_factor is not None:
+        program = _loaded(data, techs, demand_charge)
+    else:
+        program = SiteProgram(data, techs, demand_charge, devices=(allow_ess, allow_inv))
     return [program.solve(econ, allow_ess, allow_inv, solver, label, b) for b in bounds]
+
+
+_LOADED: OrderedDict[tuple, SiteProgram] = OrderedDict()
+LOADED_CACHE_SIZE = 64
+CAPACITY_STEPS = 4        # a new loaded program's capacity: 2^(k / this) steps [-]
+CAPACITY_SLACK = 1.5      # a loaded program serves data of at least 1 / this of it [-]
+
+
+def _loaded(data: SiteData, techs: tuple[Technology, ...], demand_charge: bool
+            ) -> SiteProgram:
+    """An inverter's program with the network's values, from this process's cache, its
+    data loaded (:meth:`SiteProgram.load`): the site's program of the least capacity
+    that holds the data's surplus steps and at most ``CAPACITY_SLACK`` times them, or a
+    new one of 2^(k / CAPACITY_STEPS) steps. The coupling loop's probes give a site new
+    data at every step with about as many steps, so its program is built once and then
+    only its parameters are set (CVXPY's compiled form reused, DPP)."""
+    n = max(int((data.surplus_kw > 0).sum()), 1)
+    fits = [(p.capacity, k) for k, p in _LOADED.items()
+            if k[:3] == (data.site, len(techs), demand_charge)
+            and n <= p.capacity <= CAPACITY_SLACK * n]
+    if fits:
+        key = min(fits)[1]
+        program = _LOADED[key]
+        _LOADED.move_to_end(key)
+        program.techs = techs
+        program.load(data)
+        return program
+    capacity = math.ceil(2.0 ** (math.ceil(CAPACITY_STEPS * math.log2(n) - 1e-9)
+                                 / CAPACITY_STEPS))
+    program = SiteProgram(data, techs, demand_charge, devices=(False, True),
+                          capacity=capacity)
+    _LOADED[(data.site, len(techs), demand_charge, capacity)] = program
+    while len(_LOADED) > LOADED_CACHE_SIZE:
+        _LOADED.popitem(last=False)
+    return program
 
 
 _PROGRAMS: OrderedDict[tuple, SiteProgram] = OrderedDict()
