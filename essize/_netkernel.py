@@ -32,16 +32,58 @@ network runs the NumPy reference.
 
 from __future__ import annotations
 
+import importlib
 import math
 import os
+import sys
+import types
 
 import numpy as np
+
+
+class _BlasStandIn(types.ModuleType):
+    """Stands for ``scipy.linalg.cython_blas`` while numba's array functions are imported
+    (:func:`_import_arraymath`); should anything ask it for a name, the real module is
+    imported and answers."""
+
+    def __getattr__(self, attr: str) -> object:
+        if sys.modules.get(self.__name__) is self:
+            del sys.modules[self.__name__]
+        return getattr(importlib.import_module(self.__name__), attr)
+
+
+def _import_arraymath() -> None:
+    """Import numba's array functions (``numba.np.arraymath``) without SciPy's linear
+    algebra.
+
+    At its import, ``numba.np.arraymath`` asks whether BLAS is there by importing
+    ``scipy.linalg.cython_blas``, and that imports all of ``scipy.linalg`` (0.3 s on the
+    2-core benchmark machine, in every process on the first call of a cached compiled
+    function, which loads numba's registries); the kernel uses no BLAS. For that one
+    import a stand-in for ``scipy.linalg.cython_blas`` is in ``sys.modules``: numba still
+    imports ``scipy`` and checks the BLAS integer width in ``scipy.__config__``, and finds
+    BLAS where SciPy is installed (every SciPy numba supports has cython_blas), as
+    without the stand-in; the real module is imported where numba uses BLAS (np.dot and
+    np.linalg in compiled code ask again when they compile). Nothing is done where
+    numba's array functions or SciPy's linear algebra are imported already."""
+    name = "scipy.linalg.cython_blas"
+    if any(m in sys.modules for m in ("numba.np.arraymath", "scipy.linalg", name)):
+        return
+    stand_in = _BlasStandIn(name)
+    sys.modules[name] = stand_in
+    try:
+        import numba.np.arraymath  # noqa: F401
+    finally:
+        if sys.modules.get(name) is stand_in:
+            del sys.modules[name]
+
 
 try:  # pragma: no cover - exercised by whichever environment runs the tests
     if os.environ.get("ESSIZE_NUMBA", "1") == "0":
         raise ImportError("disabled by ESSIZE_NUMBA=0")
     import numba
 
+    _import_arraymath()
     AVAILABLE = True
     _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
     _inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")

@@ -118,6 +118,34 @@ _state = {"debug": False}
 # objects of a finished command out of the interpreter's last garbage collections: with
 # NumPy, pandas and numba's compiler loaded that saves about 0.2-0.3 s of every command
 atexit.register(gc.freeze)
+
+GC_FIRST = 1_000_000
+"""Objects the collector tracks (allocated, not yet freed) before the process's first
+garbage collection, against Python's 700; Python's thresholds after it. A command's
+imports (pandas, numba) and numba's set-up on its first compiled call make some 260,000
+objects that live to the end, and the collector's passes over them (341-367 young, 30-33
+middle, 2-3 full) took 0.21-0.42 s of ``essize profile configs/example-metro.yaml``; a
+longer command collects as before once past the first one."""
+
+
+def _collect_late(first: int = GC_FIRST) -> None:
+    """The first garbage collection after ``first`` objects, then Python's thresholds
+    again (restored as it starts; the callback stays, idle, so that no other callback of
+    that collection is skipped)."""
+    thresholds = gc.get_threshold()
+    done = []
+
+    def restore(phase: str, info: dict) -> None:
+        if phase == "start" and not done:
+            done.append(True)
+            gc.set_threshold(*thresholds)
+
+    gc.callbacks.append(restore)
+    gc.set_threshold(first, *thresholds[1:])
+
+
+_collect_late()
+
 # wide tables when piped or captured (rich would assume 80 columns); a terminal sets its own
 out = Console(highlight=False, width=None if sys.stdout.isatty() else 150)
 err = Console(stderr=True, highlight=False, soft_wrap=True)

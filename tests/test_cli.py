@@ -709,3 +709,60 @@ def test_profile_out_and_csv_follow_the_umask(tmp_path: Path, umask, mask: int,
     assert {p.stat().st_mode & 0o777 for p in files} == {file_mode}
     assert {p.stat().st_mode & 0o777 for p in out.rglob("*") if p.is_dir()} <= {dir_mode}
     assert csv_file.stat().st_mode & 0o777 == file_mode
+
+
+# --------------------------------------------------------------------------------------
+# what a command costs before its work: the modules it imports, the garbage collector
+
+
+def test_profile_imports_neither_the_sizing_nor_the_plots(tmp_path: Path) -> None:
+    """``essize profile`` (tables or --json) imports no CVXPY (the sizing), Matplotlib
+    (the plots), Dask's distributed or SciPy's linear algebra: each costs 0.3-1 s of a
+    command that imports it. In a fresh process (this one has imported them all); the
+    NumPy network (ESSIZE_NUMBA=0) so that no kernel is compiled here, numba's own imports
+    are tested in tests/test_netkernel.py."""
+    import os
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    seen = tmp_path / "modules.json"
+    code = ("import atexit, json, sys\n"
+            f"atexit.register(lambda: open({str(seen)!r}, 'w').write(json.dumps("
+            "sorted(sys.modules))))\n"
+            "from essize.cli import app\n"
+            "app()\n")
+    env = {**os.environ, "PYTHONPATH": str(root), "ESSIZE_NUMBA": "0", "ESSIZE_WORKERS": "1"}
+    for args in ((), ("--json",)):
+        done = subprocess.run([sys.executable, "-c", code, "profile",
+                               str(root / "configs" / "paper-case.yaml"), *args],
+                              capture_output=True, text=True, timeout=300, env=env,
+                              cwd=tmp_path, check=False)
+        assert done.returncode == 0, done.stderr
+        modules = set(json.loads(seen.read_text()))
+        assert "essize.profiles" in modules
+        for heavy in ("cvxpy", "matplotlib", "distributed", "scipy.linalg", "numba"):
+            assert heavy not in modules, (heavy, args)
+
+
+def test_the_first_garbage_collection_comes_late_then_the_defaults() -> None:
+    """cli._collect_late: no collection before ``first`` objects; Python's thresholds
+    again from the first collection on (the CLI sets it at import: a command's imports
+    and numba's set-up make objects that live to the end)."""
+    import gc
+
+    from essize import cli
+
+    thresholds, callbacks = gc.get_threshold(), list(gc.callbacks)
+    try:
+        gc.set_threshold(700, 10, 10)
+        cli._collect_late(50_000)
+        assert gc.get_threshold() == (50_000, 10, 10)
+        gc.collect()
+        assert gc.get_threshold() == (700, 10, 10)
+        gc.set_threshold(900, 10, 10)
+        gc.collect()                       # the callback stays, idle
+        assert gc.get_threshold() == (900, 10, 10)
+    finally:
+        gc.callbacks[:] = callbacks
+        gc.set_threshold(*thresholds)

@@ -317,3 +317,35 @@ def test_storage_emptying_in_a_long_low_voltage_event_is_cyclic(sat_model) -> No
                 np.tile(p_train[:, None], (reps, 1)), dt_s=0.1, e0_j=ess.e_max_j)
     np.testing.assert_allclose(day.e_ess_j[(reps - 1) * n:, 0], e, rtol=0,
                                atol=1e-6 * ess.e_max_j[0])
+
+
+def test_numba_is_set_up_without_scipy_linear_algebra() -> None:
+    """_netkernel._import_arraymath: numba's array functions and its registries (what
+    the first call of a cached kernel loads) without importing scipy.linalg (0.3 s), and
+    BLAS still found as numba finds it; SciPy's module imported afterwards is the real
+    one, and the stand-in, asked for a name, answers with the real module's. In a fresh
+    process (this one may have imported SciPy)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    code = ("import sys\n"
+            "from essize import network\n"
+            "from numba.core.registry import cpu_target\n"
+            "cpu_target.target_context.refresh()\n"
+            "from numba.np import arraymath\n"
+            "assert arraymath._HAVE_BLAS is True\n"
+            "assert 'scipy.linalg' not in sys.modules, 'scipy.linalg'\n"
+            "assert 'scipy.linalg.cython_blas' not in sys.modules\n"
+            "from essize import _netkernel\n"
+            "stand_in = _netkernel._BlasStandIn('scipy.linalg.cython_blas')\n"
+            "sys.modules[stand_in.__name__] = stand_in\n"
+            "assert isinstance(stand_in.__pyx_capi__, dict)\n"   # asked: the real one answers
+            "import scipy.linalg.cython_blas as blas\n"
+            "assert blas is not stand_in and hasattr(blas, '__pyx_capi__')\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300, env={**os.environ, "PYTHONPATH": str(root)},
+                          check=False)
+    assert done.returncode == 0, done.stderr
