@@ -561,9 +561,11 @@ def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
         if scheduler is not None:
             stack.enter_context(client := _connect(Client, scheduler))
         else:
+            # the dashboard on a free port (None means Dask's 8787: a second sweep, or
+            # anything else there, would make it warn or fail)
             cluster = stack.enter_context(LocalCluster(
                 n_workers=workers, threads_per_worker=1, processes=True,
-                dashboard_address=None, silence_logs=logging.ERROR))
+                dashboard_address=":0", silence_logs=logging.ERROR))
             client = stack.enter_context(Client(cluster))
         yield client
 

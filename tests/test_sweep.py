@@ -415,7 +415,7 @@ def test_existing_cluster_by_scheduler_address(base: Study, in_process: pd.DataF
 
     out = tmp_path / "sweep.csv"
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                      dashboard_address=None) as cluster:
+                      dashboard_address=":0") as cluster:
         df = run_sweep(base, VARIANTS, scheduler=cluster.scheduler_address, out=out)
     pdt.assert_frame_equal(df, in_process)
     pdt.assert_frame_equal(sweep_module._read_csv(out), in_process)
@@ -443,3 +443,25 @@ def test_resume_reruns_rows_of_another_base_study(tmp_path) -> None:
     again = run_sweep(other, variants, out=out, evaluate=count)
     assert len(calls) == 2                                  # another base: run again
     assert again["study_hash"].iloc[0] == study_hash(other)
+
+
+def test_local_cluster_dashboard_takes_a_free_port() -> None:
+    """The sweep's local cluster puts its dashboard on a free port: with Dask's default
+    8787 taken (another sweep, or anything else; here a socket of this test) it starts
+    without a warning (the suite turns warnings into errors; it failed in two xdist
+    workers starting a cluster at once)."""
+    import contextlib
+    import socket
+    import warnings
+
+    taken = socket.socket()
+    with contextlib.suppress(OSError):      # taken already: the case itself
+        taken.bind(("127.0.0.1", 8787))
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            with sweep_module._client(1, None) as client:
+                link = client.dashboard_link
+        assert ":8787/" not in link
+    finally:
+        taken.close()
