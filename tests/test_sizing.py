@@ -764,3 +764,38 @@ def test_the_program_with_discounted_planes_equals_linprog() -> None:
     fun, _x, _cols = linprog_optimum(data, techs, e)
     assert fun < 0
     assert ours.objective_keur * 1e3 == pytest.approx(fun, rel=RTOL)
+
+
+@pytest.mark.parametrize("mode", ["steady_state", "day"])
+def test_profile_windows_are_each_sites_rows_in_time_order(mode: str) -> None:
+    """profile_windows (numpy over the profile table) gives per site, in the order of the
+    blocks, the rows of each (scenario, period) block sorted by time, a day's periods
+    joined without repeated steps: as the plain pandas selection of each block."""
+    from essize.config import validate_study
+    from essize.profiles import profile_cached
+    from essize.sizing import profile_windows
+
+    d = small_line_data(network=True)
+    d["timetable"]["mode"] = mode
+    prof = profile_cached(validate_study(d))
+    got = profile_windows(prof)
+    table = prof.profiles
+    expected: dict[str, list] = {s: [] for s in prof.sites["site"]}
+    for (scenario, run_key), rows in prof.periods.groupby(["scenario", "run"], sort=False):
+        mine = table[table["scenario"] == scenario]
+        blocks = ([mine[mine["period"] == p] for p in rows["period"]]
+                  if prof.runs[run_key].periodic else
+                  [mine[mine["period"].isin(rows["period"])].drop_duplicates(["site", "t_s"])])
+        for block in blocks:
+            for site, part in block.groupby("site", sort=False):
+                part = part.sort_values("t_s")
+                expected[str(site)].append((part["surplus_kw"].to_numpy(),
+                                            part["demand_kw"].to_numpy()))
+    assert got.keys() == expected.keys()
+    assert sum(len(v) for v in got.values()) > 0
+    for site, windows in expected.items():
+        assert len(got[site]) == len(windows)
+        for w, (s, q) in zip(got[site], windows, strict=True):
+            np.testing.assert_array_equal(w["surplus_kw"], s)
+            np.testing.assert_array_equal(w["demand_kw"], q)
+            assert w["periodic"] is (mode == "steady_state")

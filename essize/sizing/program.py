@@ -199,16 +199,17 @@ def profile_windows(prof: ProfileResult) -> dict[str, list[dict[str, Any]]]:
     in day mode) with their weights [repetitions per year]."""
     out: dict[str, list[dict[str, Any]]] = {s: [] for s in prof.sites["site"]}
     table = prof.profiles
+    blocks = table.groupby(["scenario", "period"], sort=False).indices
     for (scenario, run_key), rows in prof.periods.groupby(["scenario", "run"], sort=False):
         run = prof.runs[run_key]
         days = float(rows["days_per_year"].iloc[0])
-        mine = table[table["scenario"] == scenario]
         if run.periodic:
             for row in rows.itertuples():
-                block = mine[mine["period"] == row.period]
-                _add_windows(out, block, scenario, row.period, days * row.scale, run.dt_s,
-                             True)
+                at = blocks.get((scenario, row.period), np.zeros(0, dtype=int))
+                _add_windows(out, table.iloc[at], scenario, row.period, days * row.scale,
+                             run.dt_s, True)
         else:   # a day run: the whole day is one window (it empties overnight anyway)
+            mine = table[table["scenario"] == scenario]
             block = mine[mine["period"].isin(rows["period"])].drop_duplicates(["site", "t_s"])
             _add_windows(out, block, scenario, "day", days, run.dt_s, False)
     return out
@@ -216,12 +217,17 @@ def profile_windows(prof: ProfileResult) -> dict[str, list[dict[str, Any]]]:
 
 def _add_windows(out: dict, block: pd.DataFrame, scenario: str, period: str, weight: float,
                  dt_s: float, periodic: bool) -> None:
-    for site, rows in block.groupby("site", sort=False):
-        rows = rows.sort_values("t_s")
+    """Each site's window of ``block`` (its rows in time order), the sites in the order
+    they first appear."""
+    codes, sites = pd.factorize(block["site"].to_numpy())
+    order = np.lexsort((block["t_s"].to_numpy(), codes))
+    cuts = np.flatnonzero(np.diff(codes[order])) + 1
+    surplus = np.split(block["surplus_kw"].to_numpy()[order], cuts)
+    demand = np.split(block["demand_kw"].to_numpy()[order], cuts)
+    for k, site in enumerate(sites if len(codes) else []):
         out[str(site)].append({"scenario": scenario, "period": period, "weight": weight,
                                "dt_s": dt_s, "periodic": periodic,
-                               "surplus_kw": rows["surplus_kw"].to_numpy(),
-                               "demand_kw": rows["demand_kw"].to_numpy()})
+                               "surplus_kw": surplus[k], "demand_kw": demand[k]})
 
 
 def interval_matrix(n_all: int, n: int, periodic: bool) -> sp.csr_matrix:
