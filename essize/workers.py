@@ -100,46 +100,64 @@ def map_runs(fn: Callable[..., Any], items: Sequence[tuple], min_work: int = 0
 class Pending:
     """Work started by :func:`submit_runs`: :meth:`result` waits for it (results in
     order; a worker's exception raised there), :meth:`cancel` drops what has not
-    started. Until either is called, :func:`map_runs` runs its work in-process."""
+    started. While it runs, :func:`map_runs` runs its work in-process.
+
+    The work goes to the pool in one batch per worker but one (the longest job first,
+    each to the batch with the least work so far), so that a core is left to this
+    process: what it runs meanwhile (the network loop) does not share a core with
+    two workers."""
 
     def __init__(self, fn: Callable[..., Any], items: Sequence[tuple]) -> None:
         self._fn, self._items = fn, items
-        self._futures: dict[int, concurrent.futures.Future] | None = None
+        self._futures: list[tuple[list[int], concurrent.futures.Future]] = []
         self._out: list[Any] | None = None
-        n = min(workers(), len(items))
-        if n > 1 and _can_fork():
-            if _POOL is None or n > _POOL_SIZE:
-                _make_pool(n)
+        n = min(workers(), len(items) + 1)
+        if n > 1 and items and _can_fork():
+            if _POOL is None or workers() > _POOL_SIZE:
+                _make_pool(workers())
             assert _POOL is not None
-            order = sorted(range(len(items)), key=lambda i: -_size(items[i]))
-            self._futures = {i: _POOL.submit(fn, *items[i]) for i in order}
+            batches: list[list[int]] = [[] for _ in range(n - 1)]
+            load = [0] * len(batches)
+            for i in sorted(range(len(items)), key=lambda i: -_size(items[i])):
+                k = load.index(min(load))
+                batches[k].append(i)
+                load[k] += max(_size(items[i]), 1)
+            self._futures = [(b, _POOL.submit(_run_batch, fn, [items[i] for i in b]))
+                             for b in batches if b]
             _PENDING.add(self)
 
     def running(self) -> bool:
         """Whether some of the work has not finished yet."""
-        return any(not f.done() for f in (self._futures or {}).values())
+        return any(not f.done() for _, f in self._futures)
 
     def _close(self) -> None:
         _PENDING.discard(self)
 
     def cancel(self) -> None:
-        for f in (self._futures or {}).values():
+        for _, f in self._futures:
             f.cancel()
         self._close()
 
     def result(self) -> list[Any]:
         if self._out is None:
-            if self._futures is None:           # no pool: the work runs here, now
+            if not self._futures:               # no pool: the work runs here, now
                 self._out = [self._fn(*item) for item in self._items]
             else:
+                done: dict[int, Any] = {}
                 try:
-                    done = {i: f.result() for i, f in self._futures.items()}
+                    for batch, f in self._futures:
+                        done.update(zip(batch, f.result(), strict=True))
                 except BaseException:
                     self.cancel()
                     raise
                 self._close()
                 self._out = [done[i] for i in range(len(self._items))]
         return self._out
+
+
+def _run_batch(fn: Callable[..., Any], items: Sequence[tuple]) -> list[Any]:
+    """A batch of :class:`Pending` work, in a worker."""
+    return [fn(*item) for item in items]
 
 
 def submit_runs(fn: Callable[..., Any], items: Sequence[tuple]) -> Pending:
