@@ -304,7 +304,12 @@ class SiteProgram:
 
     The site's profile enters as constants; prices, costs, efficiencies, windows and the
     bounds that select an alternative are ``cp.Parameter``s, so a sweep over them (or the
-    alternatives) re-solves the compiled program.
+    alternatives) re-solves the compiled program. ``devices`` leaves out the variables of
+    a device no alternative solved with the program may size (an inverter's site has no
+    storage variables). An inverter's program with the network's values can hold its
+    data as parameters too, over ``capacity`` steps (the steps beyond the data's offer
+    nothing), and :meth:`load` another data set of the site into it: the coupling loop
+    builds it once per site (:func:`_loaded`).
     """
 
     data: SiteData
