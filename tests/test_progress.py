@@ -149,11 +149,17 @@ def test_the_coupling_loop_reports_its_iterations(recorded) -> None:
     assert done >= 1
 
 
-def test_run_study_with_a_callable_hears_the_stage_names() -> None:
+def test_run_study_with_a_callable_hears_the_stage_names(monkeypatch) -> None:
+    """(This process's profiles forgotten, as in ``recorded``: after test_sizing.py in
+    the same process the stage was "network and profiles (reused)".)"""
+    from collections import OrderedDict
+
+    from essize import profiles
     from essize.config import validate_study
     from essize.pipeline import run_study
     from tests.test_sizing import small_line_data
 
+    monkeypatch.setattr(profiles, "_CACHE", OrderedDict())
     d = small_line_data()
     del d["sizing"]
     names: list[str] = []

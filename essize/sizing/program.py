@@ -290,6 +290,22 @@ class Bounds:
     inv_hi_kw: float
 
 
+class _Slot:
+    """A parameter's value where the program has no such parameter (:class:`SiteProgram`)."""
+
+    def __init__(self, shape: tuple[int, ...]) -> None:
+        self.shape = shape
+        self.value: Any = None
+
+
+def _slots_for_unused(par: dict[str, Any], problem: cp.Problem) -> dict[str, Any]:
+    """``par`` with the parameters ``problem`` leaves out (another device's) in plain
+    slots: setting a CVXPY parameter validates its value (0.2-0.5 ms each, on every
+    solve)."""
+    used = {id(q) for q in problem.parameters()}
+    return {name: q if id(q) in used else _Slot(q.shape) for name, q in par.items()}
+
+
 @dataclass
 class SiteProgram:
     """The CVXPY program of one site, built once; :meth:`solve` sets the parameters.
@@ -402,6 +418,7 @@ class SiteProgram:
         self.flows = (absorbed, discharged_mw)
         self.problem = cp.Problem(cp.Minimize(objective), cons)
         self.var = var
+        self.par = _slots_for_unused(par, self.problem)
 
     def _storage(self, var: dict[str, cp.Variable], cons: list, cost: list, value: list
                  ) -> tuple[cp.Expression, cp.Expression]:
