@@ -293,13 +293,15 @@ def test_alternatives_outside_the_loop_solved_beside_it_are_the_nearest_site_one
     beside = size(study_with(line, {"sizing.network_in_loop": ["reversible"]}),
                   verify=False, progress=rec)
     near = size(study_with(line, {"sizing.network_in_loop": []}), verify=False)
+    # the same programs; equal to the solver's round-off (a program this process or a
+    # worker built for an earlier test is re-solved from its compiled form: 2e-14 apart)
     for alt in ("ess", "both"):
         assert beside.alternatives[alt].sites.keys() == near.alternatives[alt].sites.keys()
         for site, sol in near.alternatives[alt].sites.items():
             other = beside.alternatives[alt].sites[site]
-            np.testing.assert_array_equal(other.energy_kwh, sol.energy_kwh)
-            np.testing.assert_array_equal(other.power_kw, sol.power_kw)
-            assert other.inverter_kw == sol.inverter_kw
+            np.testing.assert_allclose(other.energy_kwh, sol.energy_kwh, rtol=1e-9)
+            np.testing.assert_allclose(other.power_kw, sol.power_kw, rtol=1e-9)
+            assert other.inverter_kw == pytest.approx(sol.inverter_kw, rel=1e-9)
     assert any(s.energy_kwh.sum() > 0 for s in near.alternatives["ess"].sites.values())
     ours, loop = beside.alternatives["reversible"], sized.alternatives["reversible"]
     assert {s: o.inverter_kw for s, o in ours.sites.items()} == pytest.approx(
