@@ -293,8 +293,8 @@ def test_alternatives_outside_the_loop_solved_beside_it_are_the_nearest_site_one
     beside = size(study_with(line, {"sizing.network_in_loop": ["reversible"]}),
                   verify=False, progress=rec)
     near = size(study_with(line, {"sizing.network_in_loop": []}), verify=False)
-    # the same programs; equal to the solver's round-off (a program this process or a
-    # worker built for an earlier test is re-solved from its compiled form: 2e-14 apart)
+    # the same programs; equal to the solver's round-off (in one fresh-clone run 2e-14
+    # apart, likely a program built for an earlier test re-solved from its compiled form)
     for alt in ("ess", "both"):
         assert beside.alternatives[alt].sites.keys() == near.alternatives[alt].sites.keys()
         for site, sol in near.alternatives[alt].sites.items():
