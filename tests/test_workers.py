@@ -41,6 +41,22 @@ def test_small_work_stays_in_process(two_workers):
     assert workers._POOL is None
 
 
+def _run_fresh(script: Path, source: str) -> dict:
+    """``source`` run as a script in a fresh one-thread process with two workers (a test
+    process may hold other threads, and then the runs stay in it): its last line, JSON."""
+    import json
+    import subprocess
+
+    script.write_text(source, encoding="utf-8")
+    env = {**os.environ, "ESSIZE_WORKERS": "2",
+           "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT),
+                                                       os.environ.get("PYTHONPATH")]))}
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         env=env, timeout=120, check=False)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 _POOL_SCRIPT = """
 import json, os, sys, types
 import numpy as np
@@ -62,19 +78,7 @@ if __name__ == "__main__":
 def test_enough_work_uses_the_pool_largest_job_here_first(tmp_path):
     """In a fresh process (one thread, as the command line is: a test process may hold
     other threads, and then the runs stay in it), two workers."""
-    import json
-    import subprocess
-    import sys
-
-    script = tmp_path / "pool.py"
-    script.write_text(_POOL_SCRIPT, encoding="utf-8")
-    env = {**os.environ, "ESSIZE_WORKERS": "2",
-           "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT),
-                                                       os.environ.get("PYTHONPATH")]))}
-    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
-                         env=env, timeout=120, check=False)
-    assert out.returncode == 0, out.stderr
-    res = json.loads(out.stdout.strip().splitlines()[-1])
+    res = _run_fresh(tmp_path / "pool.py", _POOL_SCRIPT)
     done, again, me = res["first"], res["again"], res["pid"]
     assert [v for _, v in done] == [600.0, 2000.0, 400.0, 1000.0]     # in order
     pids = [pid for pid, _ in done]
@@ -154,18 +158,7 @@ def test_submitted_work_runs_on_the_pool_while_map_runs_stays_in_process(tmp_pat
     runs, and on the pool again once it has finished; the results come in
     order, once; a worker's exception is raised at result(); cancel() and a collected
     result leave nothing pending (a fresh one-thread process, as in the test above)."""
-    import json
-    import subprocess
-
-    script = tmp_path / "submit.py"
-    script.write_text(_SUBMIT_SCRIPT, encoding="utf-8")
-    env = {**os.environ, "ESSIZE_WORKERS": "2",
-           "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT),
-                                                       os.environ.get("PYTHONPATH")]))}
-    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
-                         env=env, timeout=120, check=False)
-    assert out.returncode == 0, out.stderr
-    res = json.loads(out.stdout.strip().splitlines()[-1])
+    res = _run_fresh(tmp_path / "submit.py", _SUBMIT_SCRIPT)
     me = res["pid"]
     assert [v for _, v in res["done"]] == [600.0, 2000.0, 400.0]     # in order
     assert all(pid != me for pid, _ in res["done"])                  # on the pool

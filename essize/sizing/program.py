@@ -496,10 +496,10 @@ class SiteProgram:
         (its data are parameters, set with the alternative's): no program is built."""
         if not self.capacity:
             raise ValueError("only a program built with a capacity loads new data")
-        if max(int((data.surplus_kw > 0).sum()), 1) > self.capacity or \
-                data.absorb_factor is None:
-            raise ValueError(f"site {data.site}: {int((data.surplus_kw > 0).sum())} steps "
-                             f"do not fit a program of {self.capacity}")
+        n = int((data.surplus_kw > 0).sum())
+        if n > self.capacity or data.absorb_factor is None:
+            raise ValueError(f"site {data.site}: {n} steps do not fit a program of "
+                             f"{self.capacity}")
         self.data = data
         self._derive(data)
 
