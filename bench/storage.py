@@ -14,7 +14,11 @@ threshold of 800 V (it cycles: it empties and refills in most windows, the hard 
    the energy the ESS charged;
 4. a whole service day (``bench/network.py``'s: 70,399 steps at 1 s, day mode, the state of
    charge carried through the day from its initial value) with and without the same ESS
-   (discharging below 800 V), best of ``DAY_REPEATS`` each.
+   (discharging below 800 V), best of ``DAY_REPEATS`` each;
+5. several ESS: 1, 2, 4, 8 and 16 ESS of 200 kW / 2 kWh at the first candidate sites
+   (discharging below 800 V, cyclic) in every window, best of ``REPEATS``, against the
+   windows without storage, and the largest |end - start| of any ESS's state of charge
+   over the steady-state windows; then the day with 4 of them.
 
 Aims: the network with one ESS within 1.3x the time of the network without (issue #15,
 item 3; 1.5x in the network-consistent sizing issue, item 7), the state of charge cyclic
@@ -51,7 +55,7 @@ def with_ess(study, discharge_v=None):
 
 
 def solver_steps(fn):
-    """The steps the storage solver solved and borrowed while ``fn`` ran."""
+    """The steps the storage solver solved while ``fn`` ran, and the windows' steps."""
     caches = []
     orig = network.StepCache.__init__
 
@@ -63,8 +67,7 @@ def solver_steps(fn):
         fn()
     finally:
         network.StepCache.__init__ = orig
-    return (sum(c.solved_steps for c in caches), sum(c.borrowed_steps for c in caches),
-            sum(c.period for c in caches))
+    return sum(c.solved_steps for c in caches), sum(c.period for c in caches)
 
 
 def main() -> None:
@@ -82,7 +85,7 @@ def main() -> None:
                                ("discharging below 800 V", 800.0)):
         stored = with_ess(plain, discharge_v)
         t_ess, runs_ess = best_of(lambda s=stored: simulate_runs(s), REPEATS)
-        solved, borrowed, steps = solver_steps(lambda s=stored: simulate_runs(s))
+        solved, steps = solver_steps(lambda s=stored: simulate_runs(s))
         t0 = time.perf_counter()
         profile(stored, sites)
         p_ess = time.perf_counter() - t0
@@ -90,21 +93,49 @@ def main() -> None:
                       for r in runs_ess.values()) / 3.6e6
         print(f"one ESS, {label}: network {t_ess:.2f} s = {t_ess / t_plain:.2f}x (aim "
               f"1.3x), profile {p_ess:.2f} s = {p_ess / p_plain:.2f}x; steps solved "
-              f"{solved / steps:.2f} per window step (and {borrowed / steps:.2f} "
-              f"borrowed); charged {charged:.1f} kWh over the windows")
-        gains = [abs(_gain(r)) / float(r.model.ess.e_max_j[0]) for r in runs_ess.values()
-                 if r.periodic]
-        print(f"  cyclic state of charge: largest |end - start| over the {len(gains)} "
-              f"steady-state windows {max(gains):.1e} of the capacity")
+              f"{solved / steps:.2f} per window step; charged {charged:.1f} kWh over the "
+              f"windows")
+        print(f"  cyclic state of charge: largest |end - start| over the "
+              f"{sum(r.periodic for r in runs_ess.values())} steady-state windows "
+              f"{_largest_gain(runs_ess):.1e} of the capacity")
+    several_case(plain, t_plain)
     day_case()
 
 
-def _gain(run) -> float:
-    """The stored energy a window ends with minus what it starts with [J]."""
-    ess = run.model.ess
-    p, e = run.result.p_ess_w[-1, 0], run.result.e_ess_j[:, 0]
-    end = e[-1] + (ess.eta_c[0] * p if p > 0 else p / ess.eta_d[0]) * run.dt_s
-    return float(min(max(end, ess.e_min_j[0]), ess.e_max_j[0]) - e[0])
+def _largest_gain(runs) -> float:
+    """The largest |end - start| of any ESS's stored energy over the periodic windows, as
+    a fraction of its capacity (the end: the last step's energy after its power)."""
+    import numpy as np
+
+    worst = 0.0
+    for r in runs.values():
+        if not r.periodic:
+            continue
+        ess, res = r.model.ess, r.result
+        p = res.p_ess_w[-1]
+        end = res.e_ess_j[-1] + np.where(p > 0, ess.eta_c * p, p / ess.eta_d) * r.dt_s
+        gain = np.clip(end, ess.e_min_j, ess.e_max_j) - res.e_ess_j[0]
+        worst = max(worst, float(np.max(np.abs(gain) / ess.e_max_j)))
+    return worst
+
+
+def with_several(study, n: int, sites):
+    """``n`` ESS of 200 kW / 2 kWh at the first ``n`` candidate sites, discharging below
+    800 V."""
+    charge, _, _ = controller_thresholds(study)
+    return study_with(study, {"supply.ess": [
+        {"site": site, "power_kw": 200.0, "energy_kwh": 2.0, "charge_above_v": charge,
+         "discharge_below_v": 800.0} for site in list(sites["site"])[:n]]})
+
+
+def several_case(plain, t_plain: float) -> None:
+    sites = candidate_sites(plain)
+    for n in (1, 2, 4, 8, 16):
+        stored = with_several(plain, n, sites)
+        t_n, runs = best_of(lambda s=stored: simulate_runs(s), REPEATS)
+        print(f"{n:2d} ESS of 200 kW / 2 kWh: network {t_n:.2f} s = {t_n / t_plain:.2f}x "
+              f"the network without; cyclic |end - start| at most "
+              f"{_largest_gain(runs):.1e} of the capacity")
 
 
 def day_case() -> None:
@@ -130,6 +161,10 @@ def day_case() -> None:
     print(f"a service day ({len(fleet.t_s):,} steps): without storage {out['without']:.2f} s, "
           f"with one ESS (discharging below 800 V) {out['with']:.2f} s = "
           f"{out['with'] / out['without']:.2f}x (aim 1.3x; best of {DAY_REPEATS} each)")
+    four = network.NetworkModel.from_study(with_several(plain, 4, candidate_sites(plain)))
+    t4, _ = best_of(lambda: network.solve(four, fleet.km, track, p, dt_s=fleet.dt_s,
+                                          t_s=fleet.t_s), DAY_REPEATS)
+    print(f"  with 4 ESS of 200 kW / 2 kWh: {t4:.2f} s = {t4 / out['without']:.2f}x")
 
 
 if __name__ == "__main__":

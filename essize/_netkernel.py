@@ -102,6 +102,9 @@ KINK, REG, LOCAL, TOLA, CHOP, MAXSTEP, MINSP, G_STUB = range(8)
 
 OK, FAILED = 0, 1
 
+# the columns of solve_steps' ``ess_q`` (one row per ESS followed through the steps)
+QP, QLO, QHI, QEC, QED, QSL, QE0, QTOL, QEND = range(9)
+
 
 @_inline
 def _soft_relu(x, w):
@@ -556,8 +559,8 @@ def _step_results(t, vt, it, pt, cols, w, n_s, n_e, n_b, u0, r_s, r_loss, inv_et
 def solve_steps(x, track, p, width, v, order, src, warm, level, caps, clip, cold, xb,
                 order_b, rank0, n_s, n_e, u0, r_s, inv_on, inv_max, inv_droop, e_ch, e_dis,
                 e_droop, r_track, u_max, u_full, u_zero, c, tol_v, max_iter, iterations,
-                status, losses, seq, e_out, r_loss, inv_eta, mask, out_tr, out_s, out_e,
-                out_b):
+                status, losses, seq, ess_q, e_out, r_loss, inv_eta, mask, out_tr, out_s,
+                out_e, out_b):
     """Every step of a stack (rows of x, track, p (T, n_trains) [m, -, W]; level (T, 4)
     the floating level where the step floats, else NaN; caps (T, n_e, 2) [W]) as
     network._solve_chunk does it: the Newton iteration from ``v`` (where ``warm``) or
@@ -577,19 +580,23 @@ def solve_steps(x, track, p, width, v, order, src, warm, level, caps, clip, cold
     resistor, curtailed [V, W]; ``out_s`` (4, T, n_s) substation voltage, current, DC
     and AC power; ``out_e`` (2, T, n_e) ESS voltage and power; ``out_b`` cross bonds' V.
 
-    ``seq[0]`` = 1: one ESS followed through the steps in order (network._solve_storage_seq):
-    each step's caps from the energy at its start (``seq``: 1, P_max [W], E_min, E_max [J],
-    eta_c, eta_d, dt [s], slack [J], E_0 [J]; a side open while there is room beyond the
-    slack), written to ``caps``; a step that would overfill (overdraw) is solved again,
-    from its solution, with both powers cut to the room left and the energy clipped to the
-    bound (network._solve_with_storage); ``e_out`` the energy at each step's start [J].
-    ``seq[9]``: the most laps round the window (a periodic window), each from where the
-    one before ended, until one ends where it began to ``seq[12]`` [J]; a later lap
-    solves a step again (from its solution) only where its caps differ from the lap
-    before's and the ESS current at that solution differs under them (:func:`_ess_current`,
-    beyond TOL_A); after a lap touching neither bound, the next starts shifted past the
-    room left to the bound it drifts to. Written back: ``seq[10]`` the energy at the end
-    [J], ``seq[11]`` the steps solved in later laps."""
+    ``seq[0]`` = 1: every ESS followed through the steps in order
+    (network._solve_storage_seq), ``seq[1]`` the step dt [s]; ``ess_q`` (n_e, 9) per ESS:
+    P_max [W], E_min, E_max [J], eta_c, eta_d, slack [J], E_0 [J], the lap tolerance [J]
+    and (written back) the energy at the end [J] (columns QP .. QEND). Each step's caps
+    from the energies at its start (a side open while there is room beyond the slack),
+    written to ``caps``; a step where an ESS would overfill (overdraw) is solved again,
+    from its solution, with every ESS's powers cut to the room it has left and the
+    energies clipped to their bounds (network._solve_with_storage); ``e_out`` (T, n_e)
+    the energies at each step's start [J]. With several ESS a step floats at
+    ``level[t, 0]`` (its level with every ESS closed) where no ESS takes a current there
+    with its caps. ``seq[2]``: the most laps round the window (a periodic window), each
+    from where the one before ended, until one ends where it began (every ESS to its lap
+    tolerance); a later lap solves a step again (from its solution) only where its caps
+    differ from the lap before's and an ESS's current at that solution differs under
+    them (:func:`_ess_current`, beyond TOL_A); after a lap in which an ESS touched
+    neither bound, the next starts it shifted past the room left to the bound it drifts
+    to. Written back: ``seq[3]`` the steps solved in later laps."""
     n_full = x.shape[1]
     n_tr = v.shape[1] - len(xb)
     n_b = len(xb)
@@ -626,71 +633,106 @@ def solve_steps(x, track, p, width, v, order, src, warm, level, caps, clip, cold
     xc = np.zeros(max(n_tr, 1))
     tc = np.zeros(max(n_tr, 1), dtype=np.int64)
     pc = np.zeros(max(n_tr, 1))
-    e = seq[8]
-    laps = int(seq[9]) if seq[0] > 0 else 1
+    # the ESS followed through the steps (seq[0] = 1), their energies now [J]
+    n_q = n_e if seq[0] > 0 else 0
+    dt = seq[1]
+    laps = int(seq[2]) if n_q else 1
+    e = np.zeros(max(n_q, 1))
+    for i in range(n_q):
+        e[i] = ess_q[i, QE0]
     n_steps = len(width)
     was_cut = np.zeros(n_steps, dtype=np.bool_)
-    e_next = np.zeros(n_steps)
+    e_next = np.zeros((n_steps, max(n_q, 1)))
+    e_lap = e.copy()
+    touched = np.zeros(max(n_q, 1), dtype=np.bool_)
+    top = np.full(max(n_q, 1), -np.inf)
+    bottom = np.full(max(n_q, 1), np.inf)
+    after = np.zeros(max(n_q, 1))
+    over = np.zeros(max(n_q, 1), dtype=np.bool_)
+    cc = np.zeros(max(n_q, 1))
+    cd = np.zeros(max(n_q, 1))
+    lev4 = np.empty(4)
     n_later = 0
-    e_lap = e
-    touched = False
-    top = -np.inf
-    bottom = np.inf
     for lap in range(laps):
         if lap > 0:
             # laps round a periodic window, each from where the one before ended, until
-            # one ends where it began; after a lap that touched neither bound (its end
-            # then moves with its start: slope 1), the start shifted past the room left to
-            # the bound it drifts to, so that the next lap saturates there and forgets it
-            # (as network.simulate_fleet's fixed point)
-            top = max(top, e)
-            bottom = min(bottom, e)
-            if abs(e - e_lap) <= seq[12]:
+            # one ends where it began (every ESS); after a lap in which an ESS touched
+            # neither bound (its end then moves with its start: slope 1), its start
+            # shifted past the room left to the bound it drifts to, so that the next lap
+            # saturates there and forgets it (as network.simulate_fleet's fixed point)
+            done = True
+            for i in range(n_q):
+                top[i] = max(top[i], e[i])
+                bottom[i] = min(bottom[i], e[i])
+                if abs(e[i] - e_lap[i]) > ess_q[i, QTOL]:
+                    done = False
+            if done:
                 break
-            if not touched:
-                e = e + (seq[3] - top) if e > e_lap else e - (bottom - seq[2])
-            e_lap = e
-        touched = False
-        top = -np.inf
-        bottom = np.inf
+            for i in range(n_q):
+                if not touched[i] and abs(e[i] - e_lap[i]) > ess_q[i, QTOL]:
+                    e[i] = (e[i] + (ess_q[i, QHI] - top[i]) if e[i] > e_lap[i]
+                            else e[i] - (bottom[i] - ess_q[i, QLO]))
+                e_lap[i] = e[i]
+        for i in range(n_q):
+            touched[i] = False
+            top[i] = -np.inf
+            bottom[i] = np.inf
         for t in order:
             a0 = 0
-            if seq[0] > 0:
-                top = max(top, e)
-                bottom = min(bottom, e)
-                if e >= seq[3] - seq[7] or e <= seq[2] + seq[7]:
-                    touched = True
+            for i in range(n_q):
+                top[i] = max(top[i], e[i])
+                bottom[i] = min(bottom[i], e[i])
+                if (e[i] >= ess_q[i, QHI] - ess_q[i, QSL]
+                        or e[i] <= ess_q[i, QLO] + ess_q[i, QSL]):
+                    touched[i] = True
             if lap > 0:
-                # the window again from where it ended: a step is solved again only where its
-                # caps differ from the lap before's (a solution depends on the caps only)
-                if e == e_out[t]:
-                    e = e_next[t]
+                # the window again from where it ended: a step is solved again only where
+                # its caps differ from the lap before's (a solution depends on the caps only)
+                same_e = True
+                for i in range(n_q):
+                    if e[i] != e_out[t, i]:
+                        same_e = False
+                if same_e:
+                    for i in range(n_q):
+                        e[i] = e_next[t, i]
                     continue
-                e_out[t] = e
-                cc = seq[1] if e < seq[3] - seq[7] else 0.0
-                cd = seq[1] if e > seq[2] + seq[7] else 0.0
-                if not was_cut[t] and (cc != caps[t, 0, 0] or cd != caps[t, 0, 1]):
-                    # the same solution where the ESS passes the same current under both
-                    # caps (within the solver's balance TOL_A: it solves both)
-                    ve = out_e[0, t, 0]
-                    if abs(_ess_current(ve, cc, cd, e_ch[0], e_dis[0], e_droop[0], c[KINK])
-                           - _ess_current(ve, caps[t, 0, 0], caps[t, 0, 1], e_ch[0],
-                                          e_dis[0], e_droop[0], c[KINK])) <= c[TOLA]:
-                        caps[t, 0, 0] = cc
-                        caps[t, 0, 1] = cd
-                if not was_cut[t] and cc == caps[t, 0, 0] and cd == caps[t, 0, 1]:
-                    pe = out_e[1, t, 0]
-                    after = e + (seq[4] * pe if pe > 0 else pe / seq[5]) * seq[6]
-                    if not (after > seq[3] + seq[7] or after < seq[2] - seq[7]):
-                        e = after
-                        e_next[t] = e
+                same = not was_cut[t]
+                for i in range(n_q):
+                    e_out[t, i] = e[i]
+                    cc[i] = ess_q[i, QP] if e[i] < ess_q[i, QHI] - ess_q[i, QSL] else 0.0
+                    cd[i] = ess_q[i, QP] if e[i] > ess_q[i, QLO] + ess_q[i, QSL] else 0.0
+                    if not was_cut[t] and (cc[i] != caps[t, i, 0] or cd[i] != caps[t, i, 1]):
+                        # the same solution where the ESS passes the same current under
+                        # both caps (within the solver's balance TOL_A: it solves both)
+                        ve = out_e[0, t, i]
+                        if abs(_ess_current(ve, cc[i], cd[i], e_ch[i], e_dis[i], e_droop[i],
+                                            c[KINK])
+                               - _ess_current(ve, caps[t, i, 0], caps[t, i, 1], e_ch[i],
+                                              e_dis[i], e_droop[i], c[KINK])) <= c[TOLA]:
+                            caps[t, i, 0] = cc[i]
+                            caps[t, i, 1] = cd[i]
+                    if cc[i] != caps[t, i, 0] or cd[i] != caps[t, i, 1]:
+                        same = False
+                if same:
+                    over_any = False
+                    for i in range(n_q):
+                        pe = out_e[1, t, i]
+                        after[i] = e[i] + (ess_q[i, QEC] * pe if pe > 0
+                                           else pe / ess_q[i, QED]) * dt
+                        over[i] = (after[i] > ess_q[i, QHI] + ess_q[i, QSL]
+                                   or after[i] < ess_q[i, QLO] - ess_q[i, QSL])
+                        over_any = over_any or over[i]
+                    if not over_any:
+                        for i in range(n_q):
+                            e[i] = after[i]
+                            e_next[t, i] = e[i]
                         continue
-                    caps[t, 0, 0] = min(seq[1], max(seq[3] - e, 0.0) / (seq[4] * seq[6]))
-                    caps[t, 0, 1] = min(seq[1], max(e - seq[2], 0.0) * seq[5] / seq[6])
+                    _cut_caps(caps[t], e, ess_q, n_q, dt)
                     a0 = 1
                 else:
-                    caps[t, 0, 0] = cc
-                    caps[t, 0, 1] = cd
+                    for i in range(n_q):
+                        caps[t, i, 0] = cc[i]
+                        caps[t, i, 1] = cd[i]
                 n_later += 1
             w = width[t]
             n = n_b + w
@@ -725,10 +767,13 @@ def solve_steps(x, track, p, width, v, order, src, warm, level, caps, clip, cold
                     vt[k] = 0.5 * (v[src[t, 0], k] + v[src[t, 1], k])
             elif not warm[t]:
                 vt[:] = cold[:n]
-            if seq[0] > 0 and lap == 0:
-                e_out[t] = e
-                caps[t, 0, 0] = seq[1] if e < seq[3] - seq[7] else 0.0
-                caps[t, 0, 1] = seq[1] if e > seq[2] + seq[7] else 0.0
+            if n_q and lap == 0:
+                for i in range(n_q):
+                    e_out[t, i] = e[i]
+                    caps[t, i, 0] = (ess_q[i, QP] if e[i] < ess_q[i, QHI] - ess_q[i, QSL]
+                                     else 0.0)
+                    caps[t, i, 1] = (ess_q[i, QP] if e[i] > ess_q[i, QLO] + ess_q[i, QSL]
+                                     else 0.0)
             n_sec, n_idle = _setup(xt, trt, xb, order_b, n_b, r_track, c, st, sg, cnt,
                                    g_l, g_r, g_dir, sec_a, sec_b, sec_g, idle)
             geo[0], geo[1], geo[2] = n_sec, n_idle, rank0
@@ -746,7 +791,20 @@ def solve_steps(x, track, p, width, v, order, src, warm, level, caps, clip, cold
                     e_ch, e_dis, e_droop, u_max, u_full, u_zero, c, g_diag, v_star, wk)
             cut_now = a0 > 0
             for attempt in range(a0, 2):
-                its, ok_t = _one_step(vt, warm[t] or attempt > 0 or lap > 0, clip, level[t],
+                levels = level[t]
+                if n_q > 1:
+                    # several ESS: the step floats at the level where, with every ESS
+                    # closed, it would (level[t, 0], network._floating) only if no ESS
+                    # takes a current there with its caps now
+                    lv = level[t, 0]
+                    for i in range(n_q):
+                        if np.isfinite(lv) and abs(_ess_current(
+                                lv, ct[i, 0], ct[i, 1], e_ch[i], e_dis[i], e_droop[i],
+                                c[KINK])) > c[TOLA]:
+                            lv = np.nan
+                    lev4[:] = lv
+                    levels = lev4
+                its, ok_t = _one_step(vt, warm[t] or attempt > 0 or lap > 0, clip, levels,
                                       ct, pt, cold[:n], n_b, u_max, c, args)
                 status[t] = OK if ok_t else FAILED
                 iterations[t] = its
@@ -755,25 +813,36 @@ def solve_steps(x, track, p, width, v, order, src, warm, level, caps, clip, cold
                 _currents(vt, pt, ct, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop, e_ch,
                           e_dis, e_droop, u_max, u_full, u_zero, g_diag, False, False, True, c,
                           it, di)
-                if seq[0] == 0 or not ok_t:
+                if n_q == 0 or not ok_t:
                     break
-                pe = -it[n_s] * vt[n_s]
-                after = e + (seq[4] * pe if pe > 0 else pe / seq[5]) * seq[6]
-                if attempt == 0 and (after > seq[3] + seq[7] or after < seq[2] - seq[7]):
-                    # overfilling (overdrawing): the step again, its powers cut to the room
-                    ct[0, 0] = min(seq[1], max(seq[3] - e, 0.0) / (seq[4] * seq[6]))
-                    ct[0, 1] = min(seq[1], max(e - seq[2], 0.0) * seq[5] / seq[6])
+                over_any = False
+                for i in range(n_q):
+                    pe = -it[n_s + i] * vt[n_s + i]
+                    after[i] = e[i] + (ess_q[i, QEC] * pe if pe > 0
+                                       else pe / ess_q[i, QED]) * dt
+                    if attempt == 0:
+                        over[i] = (after[i] > ess_q[i, QHI] + ess_q[i, QSL]
+                                   or after[i] < ess_q[i, QLO] - ess_q[i, QSL])
+                        over_any = over_any or over[i]
+                if over_any:
+                    # overfilling (overdrawing): the step again, every ESS's powers cut to
+                    # the room it has left (network._solve_with_storage)
+                    _cut_caps(ct, e, ess_q, n_q, dt)
                     cut_now = True
                     continue
-                e = min(max(after, seq[2]), seq[3]) if attempt > 0 else after
+                for i in range(n_q):
+                    e[i] = (min(max(after[i], ess_q[i, QLO]), ess_q[i, QHI]) if attempt > 0
+                            else after[i])
                 break
             was_cut[t] = cut_now
-            touched = touched or cut_now
-            e_next[t] = e
+            for i in range(n_q):
+                touched[i] = touched[i] or (cut_now and over[i])
+                e_next[t, i] = e[i]
             _step_results(t, vt, it, pt, cols, w, n_s, n_e, n_b, u0, r_s, r_loss, inv_eta,
                           c[KINK], mask, trt, out_tr, out_s, out_e, out_b)
-    seq[10] = e
-    seq[11] = n_later
+    for i in range(n_q):
+        ess_q[i, QEND] = e[i]
+    seq[3] = n_later
 
 
 @_jit
@@ -814,6 +883,15 @@ def _one_step(vt, warm, clip, levels, ct, pt, cold, n_b, u_max, c, args):
                 break
             cur_warm, cur_clip = True, True
     return its, ok_t
+
+
+@_inline
+def _cut_caps(ct, e, ess_q, n_q, dt):
+    """Every ESS's caps cut to the room it has left (network._solve_with_storage): charge
+    min(P_max, (E_max - E) / (eta_c dt)), discharge min(P_max, (E - E_min) eta_d / dt) [W]."""
+    for i in range(n_q):
+        ct[i, 0] = min(ess_q[i, QP], max(ess_q[i, QHI] - e[i], 0.0) / (ess_q[i, QEC] * dt))
+        ct[i, 1] = min(ess_q[i, QP], max(e[i] - ess_q[i, QLO], 0.0) * ess_q[i, QED] / dt)
 
 
 @_inline

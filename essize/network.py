@@ -530,18 +530,19 @@ def solve(model: NetworkModel, km: np.ndarray, track: np.ndarray, p_demand_w: np
     storage (its state of charge couples the steps); t_s : times, for messages;
     e0_j : stored energy of each ESS at the start [J] (default its soc_initial);
     cache : a :class:`StepCache` of these same inputs, kept across calls that differ only
-    in ``e0_j`` (as the passes for a cyclic state of charge do); periodic : with one ESS
-    (and the compiled kernel), start from the stored energy that the window ends with
-    (:func:`_solve_storage_one`) instead of ``e0_j``.
+    in ``e0_j`` (as the passes for a cyclic state of charge do); periodic : with the
+    compiled kernel, seek the start the window ends with: with one ESS exactly
+    (:func:`_solve_storage_one`), with several by laps round the window from ``e0_j``
+    (:func:`_solve_storage_seq`; the caller checks the last lap's end).
 
     Without storage all steps are independent and solved together in chunks. With storage,
     windows of steps are solved together with each ESS's availability (room to charge,
     energy to discharge) as at the window's start; where a state of charge would leave its
     window, the steps before are kept, the step that saturates is solved again with the
-    ESS's power cut to what fits, and the next window starts after it. With one ESS and
-    the compiled kernel, the same rule by a cheaper route: a run solved once step by step
-    (:func:`_solve_storage_seq`), a window whose passes share ``cache`` by the walk of
-    :func:`_solve_storage_one`.
+    ESS's power cut to what fits, and the next window starts after it. With the compiled
+    kernel, the same rule by a cheaper route: a run solved step by step in one call
+    (:func:`_solve_storage_seq`, every ESS followed), and with one ESS a window whose
+    passes share ``cache`` by the walk of :func:`_solve_storage_one`.
     """
     full, (model, keep) = model, _node_view(model)
     km = np.asarray(km, dtype=float)
@@ -573,6 +574,16 @@ def solve(model: NetworkModel, km: np.ndarray, track: np.ndarray, p_demand_w: np
                                  cache, periodic)
         if res is not None:
             return _expand(res, full, keep)
+    elif _use_kernel():
+        # several ESS: step by step; a periodic window up to STORAGE_LAPS laps round it
+        # (each from where the one before ended: see _solve_chunk_compiled), whose last
+        # lap simulate_fleet checks and, where it has not closed, follows by its passes
+        info = np.zeros(model.n_ess + 1)
+        res = _solve_storage_seq(model, x, track, p, dt_s, tol_v, max_iter, t_s, e0_j,
+                                 laps=STORAGE_LAPS if periodic else 1, info=info)
+        if cache is not None:
+            cache.solved_steps += len(x) + int(info[-1])
+        return _expand(res, full, keep)
     cache = cache or StepCache(len(x))
     res = _solve_with_storage(model, x, track, p, dt_s, tol_v, max_iter, t_s, e0_j, cache)
     return _expand(_masked(res, on), full, keep)
@@ -1200,6 +1211,31 @@ def _kernel_model(model: NetworkModel) -> tuple:
     return args
 
 
+def _step_levels(model: NetworkModel, p: np.ndarray, caps: np.ndarray | None,
+                 followed: bool) -> np.ndarray:
+    """The floating levels of the steps as :func:`essize._netkernel.solve_steps` takes
+    them (T, 4) [V], NaN where a step does not float (:func:`_floating`): with the caps
+    ``caps`` of every step; ``followed`` (each step's caps found in the kernel): with one
+    ESS by caps pattern, 2 (charging open) + (discharging open); with several, in column 0
+    the level with every ESS closed (the kernel checks each ESS's current there under the
+    caps it gives the step)."""
+    n_steps, n_e = len(p), model.n_ess
+    lev = np.full((n_steps, 4), np.nan)
+    if not followed:
+        floats, level = _floating(model, p, caps)
+        lev[floats] = level[:, None]
+    elif n_e == 1:
+        p_max = model.ess.p_max_w
+        patterns = [np.stack([p_max * a, p_max * b], axis=-1)
+                    for a, b in ((0.0, 0.0), (0.0, 1.0), (1.0, 0.0), (1.0, 1.0))]
+        for k, (floats, level) in enumerate(_floating_each(model, p, patterns)):
+            lev[floats, k] = level
+    else:
+        floats, level = _floating(model, p, np.zeros((n_steps, n_e, 2)))
+        lev[floats, 0] = level
+    return lev
+
+
 def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
                           p: np.ndarray, tol_v: float, max_iter: int, offset: int | np.ndarray,
                           t_s: np.ndarray | None, caps: np.ndarray | None,
@@ -1210,11 +1246,11 @@ def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
     """:func:`_solve_chunk` by the compiled per-step kernel (:mod:`essize._netkernel`):
     the same iteration step by step, the same results to rounding. ``plan``: the order
     of the steps and each one's two source steps whose mean it starts from (-1: cold),
-    the warm starts of :func:`_two_pass` in one call (``v0`` then unused). ``seq``: one
-    ESS followed step by step (:func:`_solve_storage_seq`), as (dt_s, e0_j, laps, info):
-    ``laps`` 2, the window again from where it ended (only the steps whose caps differ
-    solved again), ``info`` (2,) None or filled with the energy at the end [J] and the
-    number of steps solved again. ``width``:
+    the warm starts of :func:`_two_pass` in one call (``v0`` then unused). ``seq``: every
+    ESS followed step by step (:func:`_solve_storage_seq`), as (dt_s, e0_j (n_ess,),
+    laps, info): ``laps`` above 1, the window again from where it ended (only the steps
+    whose caps differ solved again), ``info`` (n_ess + 1,) None or filled with each
+    ESS's energy at the end [J] and the number of steps solved again. ``width``:
     each step's number of train nodes, its trains in service first (:func:`_solve_compact`;
     the results in the trains' own columns, NaN voltage out of service; ``v0`` then in
     that order); default every train, in column order. ``lev``: the floating levels of
@@ -1224,16 +1260,7 @@ def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
     n_e = model.n_ess
     xb, order_b, rank0, n_s, n_e, *rest, consts, r_loss, inv_eta = _kernel_model(model)
     if lev is None:
-        lev = np.full((n_steps, 4), np.nan)      # by caps pattern (the kernel's solve_steps)
-        if seq is None:
-            floats, level = _floating(model, p, caps)
-            lev[floats] = level[:, None]
-        else:
-            p_max = model.ess.p_max_w
-            patterns = [np.stack([p_max * a, p_max * b], axis=-1)
-                        for a, b in ((0.0, 0.0), (0.0, 1.0), (1.0, 0.0), (1.0, 1.0))]
-            for k, (floats, level) in enumerate(_floating_each(model, p, patterns)):
-                lev[floats, k] = level
+        lev = _step_levels(model, p, caps, seq is not None)
     mask = width is not None
     if width is None:
         width = np.full(n_steps, n_tr, dtype=np.int64)
@@ -1258,13 +1285,17 @@ def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
     iterations = np.zeros(n_steps, dtype=np.int64)
     status = np.zeros(n_steps, dtype=np.int64)
     losses = np.empty(n_steps)
-    e_out = np.zeros(n_steps)
-    seq_k = np.zeros(13)
+    e_out = np.zeros((n_steps, max(n_e, 1)))
+    seq_k = np.zeros(4)
+    ess_q = np.zeros((max(n_e, 1), 9))
     if seq is not None:
         ess, (dt_s, e0, laps, info) = model.ess, seq
-        seq_k[:10] = (1.0, ess.p_max_w[0], ess.e_min_j[0], ess.e_max_j[0], ess.eta_c[0],
-                      ess.eta_d[0], dt_s, 1e-9 * ess.e_max_j[0], e0, laps)
-        seq_k[12] = 1e-3 * PERIODIC_TOL * ess.e_max_j[0]   # a lap that ends where it began
+        seq_k[:3] = (1.0, dt_s, laps)
+        # per ESS (the kernel's columns QP .. QEND): the lap tolerance, a lap that ends
+        # where it began
+        ess_q[:, :8] = np.stack([ess.p_max_w, ess.e_min_j, ess.e_max_j, ess.eta_c,
+                                 ess.eta_d, 1e-9 * ess.e_max_j, e0,
+                                 1e-3 * PERIODIC_TOL * ess.e_max_j], axis=1)
         # every step cold, as the stacked solver's stacks: a start from the step before
         # can land a step whose solution is not unique (a chopper at its limit) elsewhere
         src = np.full((n_steps, 2), -1, dtype=np.int64)
@@ -1283,7 +1314,7 @@ def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
                            np.require(src, np.int64, ["C", "W"]),
                            np.require(warm, np.bool_, ["C", "W"]), lev, caps_k, bool(clip),
                            cold, xb, order_b, rank0, n_s, n_e, *rest, consts, float(tol_v),
-                           int(max_iter), iterations, status, losses, seq_k, e_out, r_loss,
+                           int(max_iter), iterations, status, losses, seq_k, ess_q, e_out, r_loss,
                            inv_eta, mask, out_tr, out_s, out_e, out_b)
     failed = np.flatnonzero(status != 0)
     if len(failed):
@@ -1292,8 +1323,9 @@ def _solve_chunk_compiled(model: NetworkModel, x: np.ndarray, track: np.ndarray,
         row = int(failed[np.argmin(rank[failed])])     # the first one solved
         _not_converged(offset, row, t_s, max_iter)
     if seq is not None and info is not None:
-        info[:] = seq_k[10:12]      # the energy at the end [J], the steps solved again
-    e_ess = e_out[:, None] if seq is not None else np.zeros((n_steps, n_e))
+        info[:n_e] = ess_q[:, 8]    # the energies at the end [J]
+        info[n_e] = seq_k[3]        # the steps solved again
+    e_ess = e_out if seq is not None else np.zeros((n_steps, n_e))
     return NetworkResult(out_tr[0], out_s[0], out_s[1], out_s[2], p, out_tr[1], out_tr[2],
                          out_tr[3], losses, iterations, out_e[0], out_e[1], e_ess, out_b,
                          out_s[3])
@@ -1304,16 +1336,19 @@ def _solve_storage_seq(model: NetworkModel, x: np.ndarray, track: np.ndarray, p:
                        e0_j: np.ndarray | None, caps_out: bool = False, laps: int = 1,
                        info: np.ndarray | None = None
                        ) -> NetworkResult | tuple[NetworkResult, np.ndarray]:
-    """A run with one ESS followed step by step in one compiled call: each step solved
-    once with the caps its stored energy gives (a side open while there is room), from a
-    cold start, and a step that would overfill (overdraw) solved again, from there, with
-    its powers cut to the room left: the rule of :func:`_solve_with_storage`, one step at
-    a time (a day-mode run, or a window solved once; a periodic window's cyclic start is
-    found by :func:`_solve_storage_one`, whose cache its passes share). ``laps``, ``info``:
-    see :func:`_solve_chunk_compiled`; ``caps_out``: the caps of each step (T, 2) [W] too."""
-    e0 = float(model.ess.e0_j[0] if e0_j is None
-               else np.asarray(e0_j, dtype=float).reshape(-1)[0])
-    caps = np.zeros((len(x), 1, 2))
+    """A run with storage followed step by step in one compiled call: each step solved
+    once with the caps every ESS's stored energy gives (a side open while there is room),
+    from a cold start, and a step where an ESS would overfill (overdraw) solved again,
+    from there, with every ESS's powers cut to the room it has left: the rule of
+    :func:`_solve_with_storage`, one step at a time (a day-mode run, or a window solved
+    once; with one ESS, a periodic window's cyclic start is found by
+    :func:`_solve_storage_one`, whose cache its passes share). ``laps``, ``info``: see
+    :func:`_solve_chunk_compiled` (``info`` (n_ess + 1,)); ``caps_out``: the caps of each
+    step (T, 2) [W] too (one ESS)."""
+    n_e = model.n_ess
+    e0 = np.array(model.ess.e0_j if e0_j is None else np.asarray(e0_j, dtype=float)
+                  .reshape(-1), dtype=float) * np.ones(n_e)
+    caps = np.zeros((len(x), n_e, 2))
     on = track != IDLE_TRACK
     res = _solve_chunk_compiled(model, x, track, p, tol_v, max_iter, 0, t_s, caps, None,
                                 False, seq=(float(dt_s), e0, laps, info))

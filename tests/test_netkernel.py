@@ -1,8 +1,9 @@
 """The compiled per-step network kernel (essize._netkernel) against the batched NumPy
-iteration it replaces (network.reference_path()), and the one-ESS storage path
-(network._solve_storage_one) against the general storage solver: random stacks with every
-device, the example metro's day, saturating storage, a cyclic state of charge and a long
-low-voltage event that empties the storage part-way through.
+iteration it replaces (network.reference_path()), and the storage paths (one ESS:
+network._solve_storage_one; several: every state of charge followed step by step) against
+the general storage solver: random stacks with every device, the example metro's day,
+saturating storage, a cyclic state of charge (one ESS and four) and a long low-voltage
+event that empties the storage part-way through.
 
 The solver stops when a step's largest update is below 1e-6 V; both paths run the same
 iteration (the same laws, decisions and warm starts), so their voltages agree to rounding:
@@ -349,3 +350,102 @@ def test_numba_is_set_up_without_scipy_linear_algebra() -> None:
                           timeout=300, env={**os.environ, "PYTHONPATH": str(root)},
                           check=False)
     assert done.returncode == 0, done.stderr
+
+
+# --------------------------------------------------------------------------------------
+# several ESS: every state of charge followed step by step in the compiled kernel
+
+
+@pytest.fixture(scope="module")
+def three_ess_model() -> NetworkModel:
+    """Three ESS of different ratings, capacities and windows along the two-substation
+    line: one near each substation and one in the middle."""
+    ess = ess_model([400.0, 1000.0, 1700.0], p_max_w=2e6, e_max_kwh=0.5, soc_min=0.1,
+                    soc_max=0.9, soc_initial=0.5, v_ch=780.0, v_dis=700.0)
+    cap = np.array([0.3, 0.5, 0.8]) * 3.6e6
+    ess = dataclasses.replace(ess, p_max_w=np.array([0.8e6, 2e6, 1.2e6]),
+                              e_min_j=np.array([0.1, 0.2, 0.0]) * cap,
+                              e_max_j=np.array([0.9, 1.0, 0.7]) * cap,
+                              e0_j=np.array([0.5, 0.2, 0.7]) * cap,
+                              v_dis=np.array([700.0, 720.0, 730.0]))
+    return dataclasses.replace(two_substations(), ess=ess)
+
+
+def _drive(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Two trains, phases of ``n`` steps: drawing, braking, idle (the line floats),
+    drawing lightly, braking (the second train out of service), drawing."""
+    p1 = np.concatenate([np.full(n, 2.5e6), np.full(n, -1e6), np.zeros(n),
+                         np.full(n, 0.3e6), np.full(n, -1.5e6), np.full(n, 2.5e6)])
+    p2 = np.concatenate([np.full(n, -0.8e6), np.full(n, 1.5e6), np.zeros(n),
+                         np.full(n, -0.2e6), np.zeros(n), np.full(n, -0.5e6)])
+    km = np.stack([np.linspace(0.2, 1.8, 6 * n), np.full(6 * n, 1.1)], axis=1)
+    km[4 * n:5 * n, 1] = np.nan
+    p = np.stack([p1, np.where(np.isnan(km[:, 1]), 0.0, p2)], axis=1)
+    return km, np.stack([np.zeros(6 * n, dtype=int), np.ones(6 * n, dtype=int)], axis=1), p
+
+
+@pytest.mark.parametrize("start", ["initial", "full", "empty"])
+def test_several_ess_step_by_step_equal_the_general_storage_solver(three_ess_model,
+                                                                     start: str) -> None:
+    """Three ESS followed through the steps in one compiled call (network._solve_storage_seq)
+    give the general solver's run (stacks by availability, the saturating step again with
+    every ESS cut to its room): each ESS fills and empties; the line floats where no train
+    draws and no ESS takes a current, and only there."""
+    ess = three_ess_model.ess
+    e0 = {"initial": ess.e0_j, "full": ess.e_max_j, "empty": ess.e_min_j}[start]
+    km, track, p = _drive(30)
+    fast, ref = both(lambda: solve(three_ess_model, km, track, p, dt_s=0.3, e0_j=e0))
+    for k in range(3):
+        np.testing.assert_allclose(fast.e_ess_j[:, k], ref.e_ess_j[:, k], rtol=0,
+                                   atol=1e-9 * ess.e_max_j[k])
+    np.testing.assert_allclose(fast.v_ess_v, ref.v_ess_v, rtol=0, atol=V_SOLVER)
+    np.testing.assert_allclose(fast.v_train_v, ref.v_train_v, rtol=0, atol=V_SOLVER)
+    np.testing.assert_allclose(fast.p_ess_w, ref.p_ess_w, rtol=1e-7, atol=1e-2)
+    assert np.isnan(fast.v_train_v[120:150, 1]).all()
+    # every ESS fills in the run, and at least two of them also empty
+    assert np.all(fast.e_ess_j.max(axis=0) >= ess.e_max_j * (1 - 1e-9))
+    assert (fast.e_ess_j.min(axis=0) <= ess.e_min_j + 1e-9 * ess.e_max_j).sum() >= 2
+    eb = fast.energy_balance(0.3)
+    assert abs(eb["residual_relative"]) <= 1e-9
+    assert eb["ess_charge_kwh"] > 0
+    assert eb["ess_discharge_kwh"] > 0
+
+
+@pytest.mark.parametrize(("v_dis", "e_kwh"), [(800.0, 0.5), (760.0, 2.0)])
+def test_several_ess_cyclic_state_of_charge_is_the_window_repeated(metro, v_dis: float,
+                                                                    e_kwh: float) -> None:
+    """Four ESS along the example metro in a steady-state window, their states of charge
+    found by laps round the window in the kernel: every ESS ends where it starts (to
+    1e-9 of its capacity), the balance closes, and the window repeated in day mode from
+    that start reproduces the run in each repetition; from an empty storage the window
+    repeated settles into it."""
+    _study, model, tt = metro
+    fleet = tt.fleets["am-peak"]
+    ess = ess_model([1300.0, 5600.0, 10100.0, 15800.0], p_max_w=1e6, e_max_kwh=e_kwh,
+                    v_ch=800.0, v_dis=v_dis)
+    m = dataclasses.replace(model, ess=ess)
+    run = simulate_fleet(m, fleet)
+    res = run.result
+    dt = fleet.dt_s
+    p_last = res.p_ess_w[-1]
+    end = np.clip(res.e_ess_j[-1] + np.where(p_last > 0, ess.eta_c * p_last,
+                                            p_last / ess.eta_d) * dt, ess.e_min_j, ess.e_max_j)
+    np.testing.assert_allclose(end, res.e_ess_j[0], rtol=0, atol=1e-9 * ess.e_max_j[0])
+    assert abs(run.energy_balance()["residual_relative"]) <= 1e-9
+    assert (res.p_ess_w.max(axis=0) > 1e4).sum() >= 2      # several ESS charge
+    track = np.where(fleet.direction < 0, 1, 0)
+    n = len(fleet.t_s)
+
+    def repeated(reps: int, e0: np.ndarray):
+        return solve(m, np.tile(fleet.km, (reps, 1)), np.tile(track, (reps, 1)),
+                     np.tile(fleet.p_elec_kw * 1e3, (reps, 1)), dt_s=dt, e0_j=e0)
+
+    day = repeated(2, res.e_ess_j[0])
+    for r in range(2):
+        np.testing.assert_allclose(day.e_ess_j[r * n:(r + 1) * n], res.e_ess_j, rtol=0,
+                                   atol=1e-6 * ess.e_max_j[0])
+        np.testing.assert_allclose(day.v_ess_v[r * n:(r + 1) * n], res.v_ess_v, rtol=0,
+                                   atol=1e-5)
+    settled = repeated(12, ess.e_min_j)
+    np.testing.assert_allclose(settled.e_ess_j[11 * n:], res.e_ess_j, rtol=0,
+                               atol=1e-6 * ess.e_max_j[0])
