@@ -29,7 +29,7 @@ from __future__ import annotations
 import difflib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 import yaml
@@ -44,6 +44,9 @@ from essize.config import (
 from essize.errors import MISSING, ConfigError, Problem
 from essize.profiles import ProfileResult
 from essize.progress import ProgressLike, prefixed
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 Positive = Annotated[float, Field(gt=0.0)]
 
@@ -323,19 +326,24 @@ def metered_peaks_kw(prof: ProfileResult, interval_s: float) -> np.ndarray:
 
 
 def evaluate(study: Study, plan: Plan, baseline: ProfileResult | None = None,
-             keep: bool = False, progress: ProgressLike = None) -> PlanEvaluation:
+             keep: bool = False, progress: ProgressLike = None,
+             sites: pd.DataFrame | None = None) -> PlanEvaluation:
     """Simulate the plan in the study's network and value it against the network without
     it (``baseline``: that network's profile, simulated when not given). ``keep``: also
     keep the simulation with the plan (``simulated``). ``progress``
     (:mod:`essize.progress`): the network's stages, named for the network without the
-    plan, with it, and with the ESS sites bonded."""
+    plan, with it, and with the ESS sites bonded. ``sites``: the candidate sites the
+    profiles attribute to (default all, :func:`essize.profiles.candidate_sites`); the
+    figures do not depend on them (they come from the network runs), so a caller that
+    only wants the figures may give none (an empty frame) and skip the per-site
+    profiles."""
     from essize.profiles import candidate_sites, profile_cached
     from essize.sizing import Economics
 
     problems = check_plan(study, plan)
     if problems:
         raise ConfigError(problems, study=study.name or "<study>")
-    sites = candidate_sites(study)
+    sites = candidate_sites(study) if sites is None else sites
     base = baseline or profile_cached(study, sites,
                                       progress=prefixed(progress, "without the plan"))
     with_plan = profile_cached(study_with_plan(study, plan), sites,

@@ -210,9 +210,11 @@ def candidate_sites(study: Study) -> pd.DataFrame:
 
 def attribute(run: NetworkRun, sites: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     """Surplus (burnt) and demand (drawn) power per step and site [W], each train's power
-    given to the site nearest to it."""
+    given to the site nearest to it (no sites: empty arrays)."""
     site_km = sites["km"].to_numpy()
     km = run.km
+    if not len(site_km):
+        return np.zeros((len(km), 0)), np.zeros((len(km), 0))
     nearest = np.argmin(np.abs(np.where(np.isfinite(km), km, np.inf)[:, :, None]
                                - site_km[None, None, :]), axis=2)
     res = run.result

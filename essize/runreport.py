@@ -481,8 +481,12 @@ def verification_table(v: dict[str, Any]) -> fmt.Table | None:
     notes = [f"'{fmt.MISSING}' under Predicted: the sizing program does not predict that "
              f"quantity; under Difference: nothing predicted to compare with."]
     if v.get("network_in_loop"):
+        kinds = [it.get("kind", "step") for it in v.get("iteration_log", [])]
         notes.append(f"Sized with the network in the loop: {v['iterations']} iterations "
-                     f"(the iteration log is in summary.json).")
+                     f"({kinds.count('step')} steps of the loop, "
+                     f"{kinds.count('threshold')} threshold trials, "
+                     f"{kinds.count('search')} rounds of the local search; the iteration "
+                     f"log is in summary.json).")
     return fmt.Table(["Quantity", "Unit", "Predicted", "Simulated", "Difference [%]"], rows,
                      [False, False, True, True, True], notes,
                      f"Verification in the network: the {v['alternative']} plan")

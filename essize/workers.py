@@ -40,10 +40,22 @@ from typing import Any
 _POOL: concurrent.futures.ProcessPoolExecutor | None = None
 _POOL_SIZE = 0
 _PENDING: set[Pending] = set()      # submit_runs' work not yet collected
+# set in the pool's workers: a worker inherits the parent's pool object at the fork, but
+# not its threads, so work it maps itself (a job that maps network runs) runs in it
+_IN_WORKER = False
+
+
+def _mark_worker() -> None:
+    """The pool's initializer: this process is one of its workers."""
+    global _IN_WORKER
+    _IN_WORKER = True
 
 
 def workers() -> int:
-    """How many processes the runs may use."""
+    """How many processes the runs may use (one in a worker of the pool: its work
+    runs in it, never on a pool of its own)."""
+    if _IN_WORKER:
+        return 1
     env = os.environ.get("ESSIZE_WORKERS")
     if env is not None:
         try:
@@ -183,7 +195,8 @@ def _make_pool(n: int) -> None:
     if _POOL is not None:
         _POOL.shutdown(wait=False, cancel_futures=True)
     _POOL = concurrent.futures.ProcessPoolExecutor(
-        max_workers=n, mp_context=multiprocessing.get_context("fork"))
+        max_workers=n, mp_context=multiprocessing.get_context("fork"),
+        initializer=_mark_worker)
     _POOL_SIZE = n
 
 

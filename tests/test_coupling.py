@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from essize.config import validate_study
-from essize.plans import InverterPlan, Plan, evaluate, plan_of
+from essize.plans import EssPlan, InverterPlan, Plan, evaluate, plan_of
 from essize.sizing.coupling import (
     ALPHA_RANGE,
     MIN_PROBE_KW,
@@ -132,6 +132,57 @@ def test_no_nearby_plan_is_better(line, sized) -> None:
                                for s, p in trial.items()])
         value = evaluate(line, plan).net_benefit_eur_per_year
         assert value <= best + LOCAL_PCT / 100 * abs(best) + 1.0, (trial, volts, value, best)
+
+
+def test_no_nearby_storage_plan_is_better(line, sized) -> None:
+    """A local search around the chosen ESS plan: its energy and power together 20 % up or
+    down, the energy alone 20 % up or down, the power alone 20 % up or down, the charge
+    and discharge thresholds 5 V up or down where they stay in the sizing's range. None
+    is better in the network by more than 1 %."""
+    chosen = plan_of(line, sized.alternatives["ess"])
+    assert len(chosen.ess) == 1, "the ess alternative invests at B on this line"
+    best = evaluate(line, chosen).net_benefit_eur_per_year
+    e = chosen.ess[0]
+    trials = [{"energy_kwh": e.energy_kwh * f, "power_kw": e.power_kw * f}
+              for f in (0.8, 1.2)]
+    trials += [{"energy_kwh": e.energy_kwh * f} for f in (0.8, 1.2)]
+    trials += [{"power_kw": e.power_kw * f} for f in (0.8, 1.2)]
+    u0, top = 790.0, 820.0
+    for dv in (5.0, -5.0):
+        if u0 + 1.0 <= e.charge_above_v + dv <= top - 1.0:
+            trials.append({"charge_above_v": e.charge_above_v + dv})
+        if e.discharge_below_v + dv <= e.charge_above_v - 1.0:
+            trials.append({"discharge_below_v": e.discharge_below_v + dv})
+    for change in trials:
+        plan = Plan(ess=[EssPlan(**{**e.model_dump(), **change})])
+        value = evaluate(line, plan).net_benefit_eur_per_year
+        assert value <= best + LOCAL_PCT / 100 * abs(best) + 1.0, (change, value, best)
+
+
+def test_the_local_search_takes_what_a_trial_gains(line, sized, monkeypatch) -> None:
+    """essize.sizing.search by itself: from the chosen ESS plan with its energy and
+    power halved, the search's plan earns at least the chosen plan's within 1 %, and more
+    than the halved plan by more than the search's tolerance; each round is logged."""
+    import dataclasses
+
+    from essize.plans import evaluate as ev_plan
+    from essize.sizing.coupling import Coupled
+    from essize.sizing.search import local_search
+
+    alt = sized.alternatives["ess"]
+    chosen = ev_plan(line, plan_of(line, alt)).net_benefit_eur_per_year
+    sol = alt.sites["B"]
+    halved = dataclasses.replace(alt, sites={**alt.sites, "B": dataclasses.replace(
+        sol, energy_kwh=sol.energy_kwh * 0.5, power_kw=sol.power_kw * 0.5)})
+    start = Coupled(halved, ev_plan(line, plan_of(line, halved)))
+    log: list = []
+    found = local_search(line, start, {"B": (None, "B")}, log)
+    value = found.evaluation.net_benefit_eur_per_year
+    assert value > start.evaluation.net_benefit_eur_per_year + 50.0
+    assert value >= chosen - LOCAL_PCT / 100 * abs(chosen)
+    assert log
+    assert all(it.kind == "search" for it in log)
+    assert any(it.accepted for it in log)
 
 
 def test_one_inverter_takes_from_both_sides(line) -> None:

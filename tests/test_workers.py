@@ -89,6 +89,40 @@ def test_enough_work_uses_the_pool_largest_job_here_first(tmp_path):
     assert all(pid != me for pid, _ in again)
 
 
+_NESTED_SCRIPT = """
+import json, os, sys, types
+import numpy as np
+from essize import workers
+
+def job(scale, fleet):
+    return os.getpid(), float(fleet.km.sum()) * scale
+
+def outer(scale, fleet):
+    inner = workers.map_runs(job, [(scale, fleet), (scale, fleet)], min_work=1)
+    return os.getpid(), workers.workers(), inner
+
+if __name__ == "__main__":
+    items = [(1.0, types.SimpleNamespace(km=np.ones(n))) for n in (300, 1000, 200, 500)]
+    print(json.dumps({"pid": os.getpid(), "done": workers.map_runs(outer, items)}))
+"""
+
+
+@pytest.mark.skipif("fork" not in __import__("multiprocessing").get_all_start_methods(),
+                    reason="no fork here")
+def test_a_job_that_maps_work_in_a_worker_runs_it_there(tmp_path):
+    """A job on the pool that maps work of its own (an evaluation that maps its network
+    runs) runs that work in its worker: a worker inherits the parent's pool object at the
+    fork but not its threads, and submitting to it there would never return."""
+    res = _run_fresh(tmp_path / "nested.py", _NESTED_SCRIPT)
+    in_worker = [d for d in res["done"] if d[0] != res["pid"]]
+    assert in_worker, "some jobs ran in the workers"
+    for pid, n_workers, inner in in_worker:
+        assert n_workers == 1
+        assert [p for p, _ in inner] == [pid, pid]
+    assert [v for _, _, inner in res["done"] for _, v in inner] == [
+        300.0, 300.0, 1000.0, 1000.0, 200.0, 200.0, 500.0, 500.0]
+
+
 def test_a_dask_worker_runs_in_process_and_others_do_not_import_distributed(monkeypatch):
     """workers(): 1 inside a Dask worker (the sweep spreads the variants there); elsewhere
     the cores, found without importing distributed when nothing has (its import costs

@@ -65,6 +65,14 @@ Optimization", 2nd ed., Springer 2006, ch. 4 and 18):
    rectifiers' own power), each trial simulated, while the network's net benefit rises
    (at most ``THRESHOLD_ROUNDS`` moves); the sizes are then sized again at the thresholds
    found (``THRESHOLD_ITERATIONS`` steps).
+6. **Local search.** Before that last sizing, the plan is polished in the network alone
+   (:mod:`essize.sizing.search`): each site's sizes up and down, its device removed, a
+   device added at a candidate site without one, each threshold moved, every trial
+   simulated, the best taken while it gains (a pattern search whose step halves when
+   none does). The loop steps by its linearisation, which is exact only near its probe,
+   and with storage its path depends on how the probes fall; the search makes the
+   plan one that no such change improves, whatever the path. The last sizing then gives
+   the polished plan its prediction, from a probe around it.
 
 ESS are valued against the network with their sites bonded (an ESS node bonds both
 tracks, as a cross bond would without storage: :func:`essize.plans.bonded_study`). The
@@ -103,7 +111,10 @@ FIXED_TOL = 1e-6           # capacities held "fixed" within this share (solver r
 THRESHOLD_STEP = 0.1       # a threshold's move, of the span from U_0 to U_max [-]
 THRESHOLD_ROUNDS = 2       # moves of the thresholds at most
 THRESHOLD_ITERATIONS = 3   # steps of the sizes again at moved thresholds
-THRESHOLD_RHO = 0.125      # ... from this trust-region radius (the sizes are near already)
+# ... from this trust-region radius: the sizes are polished already, and the first probe,
+# which gives the plan its prediction, is then near the plan (every site's step
+# THRESHOLD_RHO x its scale, at least MIN_PROBE_KW: 6.25 kW)
+THRESHOLD_RHO = 1.0 / 32.0
 FLOW_EPS_W = 10.0          # flows below this are no flow [W]
 # the values one step's flows can take [-]: outside, the share of dD is round-off of
 # steps where absorption and discharge meet
@@ -113,7 +124,9 @@ DELTA_RANGE = (0.0, 2.0)
 
 @dataclass
 class Iteration:
-    """One step of the loop (MWh/yr, EUR/yr)."""
+    """One step of the loop (MWh/yr, EUR/yr). ``kind``: "step" (the trust-region loop),
+    "threshold" (a threshold trial) or "search" (a round of the local search,
+    :mod:`essize.sizing.search`: its best trial)."""
 
     rho: float
     accepted: bool
@@ -121,6 +134,7 @@ class Iteration:
     simulated_mwh_per_year: float
     predicted_net_benefit_eur_per_year: float
     simulated_net_benefit_eur_per_year: float
+    kind: str = "step"
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON: a figure not computed (a threshold trial's prediction, a step the
@@ -348,17 +362,19 @@ def couple(study: Study, name: str, start: Any, labels: dict[str, tuple[str | No
     The sizes at fixed controller thresholds first; then each threshold the alternative
     uses (inverter on, ESS charge, ESS discharge) is moved by ``THRESHOLD_STEP`` of the
     span between the highest no-load voltage and the regeneration limit while the network
-    says the plan earns more, and the sizes are sized again at the thresholds found.
-    ``progress`` (:mod:`essize.progress`): a stage per loop, advanced as each iteration
+    says the plan earns more; the plan is polished by the local search
+    (:func:`essize.sizing.search.local_search`), and its sizes are sized again from
+    there. ``progress`` (:mod:`essize.progress`): a stage per loop, advanced as each iteration
     starts (the one running is shown)."""
     from essize.plans import bonded_study, evaluate, plan_of
     from essize.profiles import profile_cached
     from essize.sizing import AlternativeResult, controller_thresholds
+    from essize.sizing.search import SEARCH_ROUNDS, local_search
 
     thresholds = getattr(start, "thresholds", None) or controller_thresholds(study)
     start = AlternativeResult(name, {s: sol for s, sol in start.sites.items()
                                      if s in labels}, econ, thresholds=thresholds)
-    best = Coupled(start, start_evaluation or _evaluate_or_none(study, start, base))
+    best = Coupled(start, start_evaluation or evaluate_or_none(study, start, base))
     if best.evaluation is None or (start_evaluation is None
                                    and best.evaluation.net_benefit_eur_per_year < 0):
         # a start that loses money in the network (or that it cannot solve) is a poor
@@ -381,8 +397,10 @@ def couple(study: Study, name: str, start: Any, labels: dict[str, tuple[str | No
     best = loop.run(best, MAX_ITERATIONS)
     bar.stage(f"{name}: controller thresholds")
     moved = _move_thresholds(study, best, labels, base, log)
+    bar.stage(f"{name}: local search around the plan, rounds", total=SEARCH_ROUNDS)
+    moved = local_search(study, moved, labels, log, bar)
     if moved is not best:
-        bar.stage(f"{name}: sizing at the thresholds found, iterations",
+        bar.stage(f"{name}: sizing at the thresholds and sizes found, iterations",
                   total=THRESHOLD_ITERATIONS)
         best = loop.run(moved, THRESHOLD_ITERATIONS, rho=THRESHOLD_RHO, predict_centre=True)
     # the best agreeing plan if it is close to the best simulated one; else the best, with
@@ -571,49 +589,64 @@ def _held(here: Any, centre: Any) -> Any:
     return dataclasses.replace(here, sites=sites)
 
 
+def threshold_range(study: Study) -> tuple[float, float]:
+    """The span the controller thresholds move in [V]: from the highest no-load voltage
+    U_0 to the regeneration limit U_max."""
+    model = NetworkModel.from_study(study)
+    return float(np.max(model.u0_v)), float(model.u_regen_max_v)
+
+
+def threshold_trials(alt: Any, labels: dict[str, tuple[str | None, str | None]],
+                     span: tuple[float, float], step: float) -> list[Any]:
+    """``alt`` with each threshold its devices use (inverter on; ESS charge, discharge)
+    moved ``step`` [V] up and down, one at a time, where it stays in range: the
+    inverter's on-voltage and the ESS's charge threshold between U_0 + 1 V and U_max - 1
+    V (below U_0 an inverter would return the rectifiers' own power), the discharge
+    threshold at least 1 V below the charge threshold."""
+    u0, top = span
+    uses_inv = any(sub is not None for sub, _ in labels.values())
+    uses_ess = any(e is not None for _, e in labels.values())
+    out = []
+    for k in ([2] if uses_inv else []) + ([0, 1] if uses_ess else []):
+        for sign in (1.0, -1.0):
+            thr = list(alt.thresholds)
+            thr[k] += sign * step
+            if (u0 + 1.0 <= thr[0] <= top - 1.0 and u0 + 1.0 <= thr[2] <= top - 1.0
+                    and thr[1] <= thr[0] - 1.0):
+                out.append(dataclasses.replace(alt, thresholds=tuple(thr)))
+    return out
+
+
 def _move_thresholds(study: Study, best: Coupled, labels: dict[str, tuple[str | None,
                                                                          str | None]],
                      base: ProfileResult, log: list[Iteration]) -> Coupled:
-    """The plan with its thresholds moved one step at a time while the network says it
-    earns more (coordinate search; each trial a simulation, logged with rho = 0). Bounds:
-    the inverter's on-voltage and the ESS's charge threshold between the highest no-load
-    voltage and the regeneration limit (below it an inverter would return the
-    rectifiers' own power), the discharge threshold below the charge threshold."""
+    """The plan with its thresholds moved one step (``THRESHOLD_STEP`` of the span,
+    :func:`threshold_trials`) at a time while the network says it earns more (coordinate
+    search; each trial a simulation, logged with rho = 0)."""
     if not best.alternative.sites:
         return best
-    model = NetworkModel.from_study(study)
-    u0, top = float(np.max(model.u0_v)), float(model.u_regen_max_v)
-    step = THRESHOLD_STEP * (top - u0)
-    uses_inv = any(sub is not None for sub, _ in labels.values())
-    uses_ess = any(e is not None for _, e in labels.values())
-    which = ([2] if uses_inv else []) + ([0, 1] if uses_ess else [])
+    span = threshold_range(study)
+    step = THRESHOLD_STEP * (span[1] - span[0])
     current = best
     for _ in range(THRESHOLD_ROUNDS):
         better = None
-        for k in which:
-            for sign in (1.0, -1.0):
-                thr = list(current.alternative.thresholds)
-                thr[k] += sign * step
-                if not (u0 + 1.0 <= thr[0] <= top - 1.0 and u0 + 1.0 <= thr[2] <= top - 1.0
-                        and thr[1] <= thr[0] - 1.0):
-                    continue
-                alt = dataclasses.replace(current.alternative, thresholds=tuple(thr))
-                ev = _evaluate_or_none(study, alt, base)
-                if ev is None:
-                    continue
-                log.append(Iteration(0.0, False, math.nan, ev.recovered_mwh_per_year,
-                                     math.nan, ev.net_benefit_eur_per_year))
-                top_net = (better or current).evaluation.net_benefit_eur_per_year
-                if ev.net_benefit_eur_per_year > top_net + GAIN_TOL_EUR:
-                    better = Coupled(alt, ev)
-                    log[-1].accepted = True
+        for alt in threshold_trials(current.alternative, labels, span, step):
+            ev = evaluate_or_none(study, alt, base)
+            if ev is None:
+                continue
+            log.append(Iteration(0.0, False, math.nan, ev.recovered_mwh_per_year,
+                                 math.nan, ev.net_benefit_eur_per_year, kind="threshold"))
+            top_net = (better or current).evaluation.net_benefit_eur_per_year
+            if ev.net_benefit_eur_per_year > top_net + GAIN_TOL_EUR:
+                better = Coupled(alt, ev)
+                log[-1].accepted = True
         if better is None:
             break
         current = better
     return current
 
 
-def _evaluate_or_none(study: Study, alt: Any, base: ProfileResult) -> Any:
+def evaluate_or_none(study: Study, alt: Any, base: ProfileResult) -> Any:
     from essize.plans import evaluate, plan_of
 
     try:
