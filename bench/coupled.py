@@ -17,7 +17,8 @@ simulated first, outside the timing, as a sweep has it cached), and per investin
 alternative the predicted and simulated saving [MWh/yr] and net benefit [EUR/yr], their
 differences and the iterations. Aims (the issue): predicted and simulated within 5 %;
 the sourced case under 60 s on the 2-core benchmark machine. BLAS is pinned to one
-thread. No argument: every case.
+thread. No argument: every case. ``--plans DIR``: each chosen plan written as
+``DIR/CASE-ALTERNATIVE.yaml`` (the schema of ``essize evaluate``).
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ pin_one_thread()
 
 import sys  # noqa: E402
 import time  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 CASES = {
     "sourced": {},
@@ -43,8 +45,9 @@ CASES = {
 }
 
 
-def run(name: str) -> None:
+def run(name: str, plans: Path | None = None) -> None:
     from essize.config import load_study, study_with
+    from essize.plans import plan_of, plan_yaml
     from essize.profiles import candidate_sites, profile_cached
     from essize.sizing import size
 
@@ -73,9 +76,21 @@ def run(name: str) -> None:
             if sol.inverter_kw > 0 or sol.energy_kwh.sum() > 0:
                 print(f"      {site:22s} E {sol.energy_kwh.sum():7.2f} kWh  P "
                       f"{sol.power_kw.sum():7.1f} kW  P_inv {sol.inverter_kw:7.1f} kW")
+        if plans is not None:
+            path = plans / f"{name}-{alt}.yaml"
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(plan_yaml(plan_of(result.study, result.alternatives[alt])),
+                            encoding="utf-8")
+            print(f"      plan written to {path}")
 
 
 if __name__ == "__main__":
     print(f"machine: {machine()}")
-    for case in (sys.argv[1:] or list(CASES)):
-        run(case)
+    args = sys.argv[1:]
+    out = None
+    if "--plans" in args:       # --plans DIR: each chosen plan as DIR/CASE-ALTERNATIVE.yaml
+        k = args.index("--plans")
+        out = Path(args[k + 1])
+        del args[k:k + 2]
+    for case in (args or list(CASES)):
+        run(case, out)
