@@ -699,8 +699,7 @@ def solve_steps(x, track, p, width, v, order, src, warm, level, caps, clip, cold
                 same = not was_cut[t]
                 for i in range(n_q):
                     e_out[t, i] = e[i]
-                    cc[i] = ess_q[i, QP] if e[i] < ess_q[i, QHI] - ess_q[i, QSL] else 0.0
-                    cd[i] = ess_q[i, QP] if e[i] > ess_q[i, QLO] + ess_q[i, QSL] else 0.0
+                    cc[i], cd[i] = _open_caps(e[i], ess_q[i])
                     if not was_cut[t] and (cc[i] != caps[t, i, 0] or cd[i] != caps[t, i, 1]):
                         # the same solution where the ESS passes the same current under
                         # both caps (within the solver's balance TOL_A: it solves both)
@@ -716,11 +715,8 @@ def solve_steps(x, track, p, width, v, order, src, warm, level, caps, clip, cold
                 if same:
                     over_any = False
                     for i in range(n_q):
-                        pe = out_e[1, t, i]
-                        after[i] = e[i] + (ess_q[i, QEC] * pe if pe > 0
-                                           else pe / ess_q[i, QED]) * dt
-                        over[i] = (after[i] > ess_q[i, QHI] + ess_q[i, QSL]
-                                   or after[i] < ess_q[i, QLO] - ess_q[i, QSL])
+                        after[i] = _stored_after(e[i], out_e[1, t, i], ess_q[i], dt)
+                        over[i] = _outside(after[i], ess_q[i])
                         over_any = over_any or over[i]
                     if not over_any:
                         for i in range(n_q):
@@ -770,10 +766,7 @@ def solve_steps(x, track, p, width, v, order, src, warm, level, caps, clip, cold
             if n_q and lap == 0:
                 for i in range(n_q):
                     e_out[t, i] = e[i]
-                    caps[t, i, 0] = (ess_q[i, QP] if e[i] < ess_q[i, QHI] - ess_q[i, QSL]
-                                     else 0.0)
-                    caps[t, i, 1] = (ess_q[i, QP] if e[i] > ess_q[i, QLO] + ess_q[i, QSL]
-                                     else 0.0)
+                    caps[t, i, 0], caps[t, i, 1] = _open_caps(e[i], ess_q[i])
             n_sec, n_idle = _setup(xt, trt, xb, order_b, n_b, r_track, c, st, sg, cnt,
                                    g_l, g_r, g_dir, sec_a, sec_b, sec_g, idle)
             geo[0], geo[1], geo[2] = n_sec, n_idle, rank0
@@ -817,12 +810,9 @@ def solve_steps(x, track, p, width, v, order, src, warm, level, caps, clip, cold
                     break
                 over_any = False
                 for i in range(n_q):
-                    pe = -it[n_s + i] * vt[n_s + i]
-                    after[i] = e[i] + (ess_q[i, QEC] * pe if pe > 0
-                                       else pe / ess_q[i, QED]) * dt
+                    after[i] = _stored_after(e[i], -it[n_s + i] * vt[n_s + i], ess_q[i], dt)
                     if attempt == 0:
-                        over[i] = (after[i] > ess_q[i, QHI] + ess_q[i, QSL]
-                                   or after[i] < ess_q[i, QLO] - ess_q[i, QSL])
+                        over[i] = _outside(after[i], ess_q[i])
                         over_any = over_any or over[i]
                 if over_any:
                     # overfilling (overdrawing): the step again, every ESS's powers cut to
@@ -883,6 +873,26 @@ def _one_step(vt, warm, clip, levels, ct, pt, cold, n_b, u_max, c, args):
                 break
             cur_warm, cur_clip = True, True
     return its, ok_t
+
+
+@_inline
+def _open_caps(e, q):
+    """One ESS's caps at stored energy ``e`` [J] (``q``: its row of solve_steps' ``ess_q``):
+    each side open at P_max while there is room (energy) beyond the slack, else 0 [W]."""
+    return (q[QP] if e < q[QHI] - q[QSL] else 0.0, q[QP] if e > q[QLO] + q[QSL] else 0.0)
+
+
+@_inline
+def _stored_after(e, pe, q, dt):
+    """The energy after a step [J] of ESS power ``pe`` [W] (> 0 charging): eta_c P dt
+    stored charging, P dt / eta_d drawn discharging (network._stored_after)."""
+    return e + (q[QEC] * pe if pe > 0 else pe / q[QED]) * dt
+
+
+@_inline
+def _outside(after, q):
+    """Whether an energy [J] overfills or overdraws the ESS beyond its slack."""
+    return after > q[QHI] + q[QSL] or after < q[QLO] - q[QSL]
 
 
 @_inline

@@ -27,7 +27,6 @@ default, of its AC power) is valued too, signed (a peak the plan raises costs).
 from __future__ import annotations
 
 import difflib
-import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
@@ -274,59 +273,22 @@ class PlanEvaluation:
         return out
 
 
-# figures computed once per profile (its runs and periods are not changed), keyed by its
-# periods table, which the copies profile_cached hands out share (dropped with it)
-_PER_PROFILE: dict[tuple[int, str], Any] = {}
-
-
-def _once(prof: ProfileResult, name: str, compute: Any) -> Any:
-    key = (id(prof.periods), name)
-    if key not in _PER_PROFILE:
-        if not any(k[0] == key[0] for k in _PER_PROFILE):
-            weakref.finalize(prof.periods, _forget, key[0])
-        _PER_PROFILE[key] = compute(prof)
-    return _PER_PROFILE[key]
-
-
-def _forget(periods_id: int) -> None:
-    for key in [k for k in _PER_PROFILE if k[0] == periods_id]:
-        del _PER_PROFILE[key]
-
-
-def _run_weights(prof: ProfileResult) -> list[tuple[str, float]]:
-    """Every run of the profile with the factor that turns its sum of per-step powers [W]
-    into MWh/yr: dt / 3.6e9 x its weight as in the sizing program (days x the period's
-    share)."""
-    def compute(prof: ProfileResult) -> list[tuple[str, float]]:
-        out = []
-        for (_scenario, run_key), rows in prof.periods.groupby(["scenario", "run"],
-                                                               sort=False):
-            run = prof.runs[run_key]
-            weight = float(rows["days_per_year"].iloc[0]) * (
-                float(rows["scale"].sum()) if run.periodic else 1.0)
-            out.append((run_key, run.dt_s / 3.6e9 * weight))
-        return out
-    return _once(prof, "weights", compute)
-
-
 def _per_year(prof: ProfileResult, values: dict[str, Any]) -> dict[str, float]:
     """Sums over every run's steps of per-step powers [W] (functions of a NetworkRun),
     each window weighted as in the sizing program (days x the period's share), in MWh/yr."""
     out = dict.fromkeys(values, 0.0)
-    for run_key, k in _run_weights(prof):
+    for (_scenario, run_key), rows in prof.periods.groupby(["scenario", "run"], sort=False):
         run = prof.runs[run_key]
+        weight = float(rows["days_per_year"].iloc[0]) * (
+            float(rows["scale"].sum()) if run.periodic else 1.0)
+        k = run.dt_s / 3.6e9 * weight
         for name, f in values.items():
             out[name] += float(np.sum(f(run))) * k
     return out
 
 
 def network_energies(prof: ProfileResult) -> dict[str, float]:
-    """What a network simulation draws, returns, burns and loses over a year [MWh/yr]
-    (kept on the profile: the baseline's are asked for by every evaluation)."""
-    return dict(_once(prof, "energies", _network_energies))
-
-
-def _network_energies(prof: ProfileResult) -> dict[str, float]:
+    """What a network simulation draws, returns, burns and loses over a year [MWh/yr]."""
     return _per_year(prof, {
         "drawn": lambda r: np.maximum(r.result.p_sub_ac_w, 0.0),
         "dc_forward": lambda r: np.maximum(r.result.p_sub_w, 0.0),

@@ -112,8 +112,8 @@ THRESHOLD_STEP = 0.1       # a threshold's move, of the span from U_0 to U_max [
 THRESHOLD_ROUNDS = 2       # moves of the thresholds at most
 THRESHOLD_ITERATIONS = 3   # steps of the sizes again at moved thresholds
 # ... from this trust-region radius: the sizes are polished already, and the first probe,
-# which gives the plan its prediction, is then near the plan (every site's step
-# THRESHOLD_RHO x its scale, at least MIN_PROBE_KW: 6.25 kW)
+# which gives the plan its prediction, is then near the plan (each site's step is
+# THRESHOLD_RHO x its scale, the scale at least MIN_PROBE_KW: a step of 6.25 kW or more)
 THRESHOLD_RHO = 1.0 / 32.0
 FLOW_EPS_W = 10.0          # flows below this are no flow [W]
 # the values one step's flows can take [-]: outside, the share of dD is round-off of
@@ -646,11 +646,14 @@ def _move_thresholds(study: Study, best: Coupled, labels: dict[str, tuple[str | 
     return current
 
 
-def evaluate_or_none(study: Study, alt: Any, base: ProfileResult) -> Any:
+def evaluate_or_none(study: Study, alt: Any, base: ProfileResult | None,
+                     sites: Any = None) -> Any:
+    """The simulated evaluation of an alternative's plan (:func:`essize.plans.evaluate`,
+    ``base`` and ``sites`` as there), None where the network cannot solve it."""
     from essize.plans import evaluate, plan_of
 
     try:
-        return evaluate(study, plan_of(study, alt), base)
+        return evaluate(study, plan_of(study, alt), base, sites=sites)
     except ConvergenceError:
         return None
 

@@ -42,7 +42,6 @@ from typing import Any
 import numpy as np
 
 from essize.config import Study
-from essize.errors import ConvergenceError
 from essize.progress import NO_PROGRESS
 from essize.sizing.coupling import (
     GAIN_TOL,
@@ -52,6 +51,7 @@ from essize.sizing.coupling import (
     THRESHOLD_STEP,
     Coupled,
     Iteration,
+    evaluate_or_none,
     threshold_range,
     threshold_trials,
 )
@@ -114,13 +114,9 @@ def _trial(study: Study, alt: Any) -> Any:
     """The simulated evaluation of a trial plan (None where the network cannot solve
     it), against the study's own network without devices and without per-site profiles
     (the figures do not depend on them): a job for the local cores."""
-    from essize.plans import evaluate, plan_of
     from essize.profiles import candidate_sites
 
-    try:
-        return evaluate(study, plan_of(study, alt), sites=candidate_sites(study).iloc[:0])
-    except ConvergenceError:
-        return None
+    return evaluate_or_none(study, alt, None, sites=candidate_sites(study).iloc[:0])
 
 
 def combined(alt: Any, better: list[Any]) -> Any:
@@ -157,7 +153,7 @@ def local_search(study: Study, best: Coupled, labels: dict[str, tuple[str | None
         evs = map_runs(_trial, [(study, alt) for alt in trials])
         scored = sorted(((ev.net_benefit_eur_per_year, k) for k, ev in enumerate(evs)
                          if ev is not None), reverse=True)
-        pick = (Coupled(trials[scored[0][1]], evs[scored[0][1]]) if scored else None)
+        pick = Coupled(trials[scored[0][1]], evs[scored[0][1]]) if scored else None
         # the improving changes of several sites at once: one trial more
         both = combined(current.alternative, [trials[k] for v, k in scored if v > top + tol])
         if both is not None:
