@@ -485,8 +485,14 @@ def verification_table(v: dict[str, Any]) -> fmt.Table | None:
         notes.append(f"Sized with the network in the loop: {v['iterations']} iterations "
                      f"({kinds.count('step')} steps of the loop, "
                      f"{kinds.count('threshold')} threshold trials, "
-                     f"{kinds.count('search')} rounds of the local search; the iteration "
-                     f"log is in summary.json).")
+                     f"{kinds.count('search')} rounds of the local search"
+                     + (", and the chosen plan's prediction from a probe around it as built"
+                        if "prediction" in kinds else "")
+                     + "; the iteration log is in summary.json).")
+        if v.get("local_search"):
+            from essize.sizing.search import describe
+
+            notes.append(describe(v["local_search"]).capitalize() + ".")
     return fmt.Table(["Quantity", "Unit", "Predicted", "Simulated", "Difference [%]"], rows,
                      [False, False, True, True, True], notes,
                      f"Verification in the network: the {v['alternative']} plan")

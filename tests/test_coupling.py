@@ -13,7 +13,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from essize.config import validate_study
-from essize.plans import EssPlan, InverterPlan, Plan, evaluate, plan_of
+from essize.plans import EssPlan, InverterPlan, Plan, evaluate, plan_of, plan_yaml
+from essize.sizing import search
 from essize.sizing.coupling import (
     ALPHA_RANGE,
     MIN_PROBE_KW,
@@ -73,6 +74,62 @@ def test_prediction_agrees_with_the_network(sized, name: str) -> None:
     assert v["iterations"] >= 1
     assert abs(v["difference_pct"]) <= CONSISTENT_PCT, v
     assert abs(v["net_benefit_difference_pct"]) <= CONSISTENT_PCT, v
+
+
+def test_the_chosen_plan_is_predicted_as_built(line, sized, monkeypatch) -> None:
+    """The chosen plan's prediction is the last of its log (kind "prediction") and comes
+    from a probe with devices only where the plan has them, valued against the network
+    bonded at the plan's own ESS sites: its figures are the verification's predicted
+    ones, and a probe of the loop's kind (devices at every candidate site) is not used."""
+    import dataclasses
+
+    from essize.sizing import coupling
+
+    for name, v in sized.verification["alternatives"].items():
+        last = v["iteration_log"][-1]
+        assert last["kind"] == "prediction", name
+        assert last["predicted_mwh_per_year"] == pytest.approx(
+            v["predicted_mwh_per_year"], rel=1e-12)
+        assert last["predicted_net_benefit_eur_per_year"] == pytest.approx(
+            v["predicted_net_benefit_eur_per_year"], rel=1e-12)
+    # the probe of a prediction, recorded: only the plan's devices, each a little larger
+    # (the reversible plan among both's candidate sites: no probe ESS at B)
+    alt = sized.alternatives["reversible"]
+    probes: list = []
+    real = coupling.probe_study
+
+    def recording(study, inverters, ess, thresholds=None, energies=None):
+        probes.append((dict(inverters), dict(ess)))
+        return real(study, inverters, ess, thresholds, energies)
+
+    monkeypatch.setattr(coupling, "probe_study", recording)
+    from essize.profiles import profile_cached
+    from essize.sizing import controller_thresholds
+    from essize.sizing.study import _sites
+
+    sites, _, _ = _sites(line)
+    base = profile_cached(line, sites)
+    ev = evaluate(line, plan_of(line, alt), base)
+    labels = {"B": (None, "B"), "S1": ("S1", None), "S2": ("S2", None)}  # the line's sites
+    assert set(alt.sites) <= set(labels)
+    stats = {"iterations": 0, "solve_time_s": 0.0, "problems": 0}
+    loop = coupling._Loop(line, "both", labels, base, base, alt.econ, "CLARABEL", stats,
+                          [], [])
+    centre = coupling.Coupled(dataclasses.replace(
+        alt, thresholds=alt.thresholds or controller_thresholds(line)), ev)
+    out = loop.predict(centre, coupling.PREDICT_RHO)
+    assert out is not centre
+    assert len(probes) == 1
+    inverters, ess = probes[0]
+    have_inv = {s.removesuffix(" (substation)") for s, sol in alt.sites.items()
+                if sol.inverter_kw > 0}
+    have_ess = {s for s, sol in alt.sites.items() if sol.energy_kwh.sum() > 0}
+    assert have_inv == {"S1", "S2"}
+    assert set(inverters) == have_inv
+    assert set(ess) == have_ess
+    for s, sol in alt.sites.items():
+        if sol.energy_kwh.sum() > 0:
+            assert ess[s] == pytest.approx(sol.power_kw.sum() * (1 + coupling.PREDICT_RHO))
 
 
 def test_the_sizing_with_its_iterations_is_plain_json(sized) -> None:
@@ -167,7 +224,6 @@ def test_the_local_search_takes_what_a_trial_gains(line, sized, monkeypatch) -> 
 
     from essize.plans import evaluate as ev_plan
     from essize.sizing.coupling import Coupled
-    from essize.sizing.search import local_search
 
     alt = sized.alternatives["ess"]
     chosen = ev_plan(line, plan_of(line, alt)).net_benefit_eur_per_year
@@ -176,13 +232,50 @@ def test_the_local_search_takes_what_a_trial_gains(line, sized, monkeypatch) -> 
         sol, energy_kwh=sol.energy_kwh * 0.5, power_kw=sol.power_kw * 0.5)})
     start = Coupled(halved, ev_plan(line, plan_of(line, halved)))
     log: list = []
-    found = local_search(line, start, {"B": (None, "B")}, log)
+    simulated: list[str] = []
+
+    def recording_map(fn, jobs, **kw):          # in this process, each plan remembered
+        simulated.extend(plan_yaml(plan_of(line, alt)) for _, alt in jobs)
+        return [fn(*job) for job in jobs]
+
+    monkeypatch.setattr(search, "map_runs", recording_map)
+    found, end = search.local_search(line, start, {"B": (None, "B")}, log)
     value = found.evaluation.net_benefit_eur_per_year
     assert value > start.evaluation.net_benefit_eur_per_year + 50.0
     assert value >= chosen - LOCAL_PCT / 100 * abs(chosen)
     assert log
     assert all(it.kind == "search" for it in log)
-    assert any(it.accepted for it in log)
+    assert end.gains == sum(it.accepted for it in log) > 0
+    # converged: its step fell below the least, after rounds that gained nothing
+    assert end.converged
+    assert end.step < search.SEARCH_MIN_STEP
+    assert end.rounds == len(log) < search.SEARCH_ROUNDS
+    assert not log[-1].accepted
+    # no plan simulated twice (a removal comes up again in every round that does not gain)
+    assert len(simulated) == len(set(simulated)) == end.trials
+
+
+def test_a_search_stopped_by_its_cap_says_so(line, sized, monkeypatch) -> None:
+    """A search that reaches ``SEARCH_ROUNDS`` while gaining reports that it did not
+    converge, and the report's sentence says a better plan may lie near."""
+    import dataclasses
+
+    from essize.plans import evaluate as ev_plan
+    from essize.sizing.coupling import Coupled
+
+    alt = sized.alternatives["ess"]
+    sol = alt.sites["B"]
+    halved = dataclasses.replace(alt, sites={**alt.sites, "B": dataclasses.replace(
+        sol, energy_kwh=sol.energy_kwh * 0.5, power_kw=sol.power_kw * 0.5)})
+    start = Coupled(halved, ev_plan(line, plan_of(line, halved)))
+    monkeypatch.setattr(search, "SEARCH_ROUNDS", 1)
+    found, end = search.local_search(line, start, {"B": (None, "B")}, [])
+    assert found is not start                     # its one round gained
+    assert (end.rounds, end.gains, end.converged) == (1, 1, False)
+    text = search.describe(end.to_dict())
+    assert "stopped at its cap of 1 round while" in text
+    assert "may lie near" in text
+    assert "converged" in search.describe({**end.to_dict(), "converged": True})
 
 
 def test_one_inverter_takes_from_both_sides(line) -> None:

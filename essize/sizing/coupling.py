@@ -71,8 +71,15 @@ Optimization", 2nd ed., Springer 2006, ch. 4 and 18):
    simulated, the best taken while it gains (a pattern search whose step halves when
    none does). The loop steps by its linearisation, which is exact only near its probe,
    and with storage its path depends on how the probes fall; the search makes the
-   plan one that no such change improves, whatever the path. The last sizing then gives
-   the polished plan its prediction, from a probe around it.
+   plan one that no such change improves, whatever the path. The last sizing then
+   steps once more from the polished plan, at a small radius.
+7. **Prediction.** The chosen plan (the best simulated) is valued in the linearisation
+   around it as built: a probe with each of its devices ``PREDICT_RHO`` x its own size
+   larger and no device elsewhere, against the network with its own ESS sites bonded,
+   the program solved with its capacities held. The loop's probes cannot give this:
+   they put a device at every candidate site, so that the program may add one there,
+   and their ESS bond the tracks at every candidate station, a network the plan does not
+   build.
 
 ESS are valued against the network with their sites bonded (an ESS node bonds both
 tracks, as a cross bond would without storage: :func:`essize.plans.bonded_study`). The
@@ -111,10 +118,15 @@ FIXED_TOL = 1e-6           # capacities held "fixed" within this share (solver r
 THRESHOLD_STEP = 0.1       # a threshold's move, of the span from U_0 to U_max [-]
 THRESHOLD_ROUNDS = 2       # moves of the thresholds at most
 THRESHOLD_ITERATIONS = 3   # steps of the sizes again at moved thresholds
-# ... from this trust-region radius: the sizes are polished already, and the first probe,
-# which gives the plan its prediction, is then near the plan (each site's step is
-# THRESHOLD_RHO x its scale, the scale at least MIN_PROBE_KW: a step of 6.25 kW or more)
+# ... from this trust-region radius: the sizes are polished already, so the steps are
+# small (each site's step is THRESHOLD_RHO x its scale, the scale at least MIN_PROBE_KW:
+# a step of 6.25 kW or more)
 THRESHOLD_RHO = 1.0 / 32.0
+# the chosen plan's prediction: from a probe of each of its devices this much larger
+# (:meth:`_Loop.predict`; on the example's supercapacitor case 1/32, 1/128 and 1/512 gave
+# net benefit within 0.4, 1.9 and 2.3 % of the simulation for ESS, 1.8, 0.4 and 0.05 % for
+# both; energy within 0.4 % for all)
+PREDICT_RHO = 1.0 / 128.0
 FLOW_EPS_W = 10.0          # flows below this are no flow [W]
 # the values one step's flows can take [-]: outside, the share of dD is round-off of
 # steps where absorption and discharge meet
@@ -125,8 +137,9 @@ DELTA_RANGE = (0.0, 2.0)
 @dataclass
 class Iteration:
     """One step of the loop (MWh/yr, EUR/yr). ``kind``: "step" (the trust-region loop),
-    "threshold" (a threshold trial) or "search" (a round of the local search,
-    :mod:`essize.sizing.search`: its best trial)."""
+    "threshold" (a threshold trial), "search" (a round of the local search,
+    :mod:`essize.sizing.search`: its best trial) or "prediction" (the chosen plan valued
+    in the linearisation around it as built, :meth:`_Loop.predict`)."""
 
     rho: float
     accepted: bool
@@ -152,6 +165,7 @@ class Coupled:
     evaluation: Any                       # essize.plans.PlanEvaluation of its plan
     iterations: list[Iteration] = field(default_factory=list)
     site_data: dict[str, Any] = field(default_factory=dict)
+    search: Any = None                    # essize.sizing.search.SearchEnd of its search
 
     @property
     def agreement_pct(self) -> float:
@@ -309,9 +323,10 @@ def probe_scale(sites: dict[str, Any]) -> float:
     return max([MIN_PROBE_KW, *top])
 
 
-def site_scales(sites: dict[str, Any], labels: Any) -> dict[str, float]:
+def site_scales(sites: dict[str, Any], labels: Any, floor: float = MIN_PROBE_KW
+                ) -> dict[str, float]:
     """Each candidate site's probe and trust-region power step S_i [kW]: its own largest
-    device (ESS power or inverter rating), at least ``MIN_PROBE_KW``; a site without a
+    device (ESS power or inverter rating), at least ``floor``; a site without a
     device gets the plan's :func:`probe_scale`. (One scale for every site, the largest
     device's, let a small device at one site move by the largest one's step: on the
     example's supercapacitor case, ``both`` then settled at a plan earning a quarter of
@@ -321,7 +336,7 @@ def site_scales(sites: dict[str, Any], labels: Any) -> dict[str, float]:
     for site in labels:
         sol = sites.get(site)
         own = max(float(sol.power_kw.sum()), float(sol.inverter_kw)) if sol else 0.0
-        out[site] = max(MIN_PROBE_KW, own) if own > 0 else scale
+        out[site] = max(floor, own) if own > 0 else scale
     return out
 
 
@@ -398,16 +413,21 @@ def couple(study: Study, name: str, start: Any, labels: dict[str, tuple[str | No
     bar.stage(f"{name}: controller thresholds")
     moved = _move_thresholds(study, best, labels, base, log)
     bar.stage(f"{name}: local search around the plan, rounds", total=SEARCH_ROUNDS)
-    moved = local_search(study, moved, labels, log, bar)
+    moved, search = local_search(study, moved, labels, log, bar)
     if moved is not best:
         bar.stage(f"{name}: sizing at the thresholds and sizes found, iterations",
                   total=THRESHOLD_ITERATIONS)
         best = loop.run(moved, THRESHOLD_ITERATIONS, rho=THRESHOLD_RHO, predict_centre=True)
-    # the best agreeing plan if it is close to the best simulated one; else the best, with
-    # its latest prediction (from the linearisation nearest to it; the disagreement is
+    # the best simulated plan, with the prediction of the linearisation around it as
+    # built; where that probe fails, the best agreeing plan if it is close to the best
+    # simulated one, else the best with its latest prediction (the disagreement is
     # reported)
-    chosen = _choose(candidates) if _settled(candidates, best) else _latest(candidates, best)
+    chosen = loop.predict(best, PREDICT_RHO)
+    if chosen is best:
+        chosen = (_choose(candidates) if _settled(candidates, best)
+                  else _latest(candidates, best))
     chosen.iterations = log
+    chosen.search = search
     return chosen
 
 
@@ -485,6 +505,93 @@ class _Loop:
                                            peak_reduction_kw=falls[k]))
         return plans[0], plans[1]
 
+    def linearise(self, best: Coupled, rho: float, floor: float = MIN_PROBE_KW,
+                  kind: str = "step") -> tuple[Any, Any, dict[str, Any]] | None:
+        """The probe around ``best``'s plan at trust-region radius ``rho`` (each site's
+        step ``rho`` x :func:`site_scales` with ``floor``) simulated and solved: the
+        program with the plan's capacities held (its value of the plan) and within the
+        trust region, with the data, or None where the network cannot solve the probe or
+        the solver a site's program (each logged, as ``kind``)."""
+        from essize.sizing import SiteData
+
+        current = best.alternative.sites
+        step_kw = {site: rho * s
+                   for site, s in site_scales(current, self.labels, floor).items()}
+        step_kwh = {site: s * PROBE_SECONDS / 3600.0 for site, s in step_kw.items()}
+        inv_probe, ess_probe, ess_energy = {}, {}, {}
+        for site, (sub, ess_site) in self.labels.items():
+            sol = current.get(site)
+            if sub is not None:
+                inv_probe[sub] = (float(sol.inverter_kw) if sol else 0.0) + step_kw[site]
+            if ess_site is not None:
+                ess_probe[ess_site] = (float(sol.power_kw.sum()) if sol else 0.0) \
+                    + step_kw[site]
+                ess_energy[ess_site] = (float(sol.energy_kwh.sum()) if sol else 0.0) \
+                    + step_kwh[site]
+        probe = probe_study(self.study, inv_probe, ess_probe,
+                            best.alternative.thresholds, ess_energy)
+        try:
+            runs = simulate_runs(probe)
+            windows, meters = probe_windows(self.study, self.reference, runs, self.labels,
+                                            self.econ.ac_per_dc)
+            datas = {site: SiteData.from_windows(site, windows[site],
+                                                 storage=ess is not None)
+                     for site, (_, ess) in self.labels.items()}
+            here, new = self.solve_all(best, datas, meters, step_kw, step_kwh)
+        except (ConvergenceError, SolverError):
+            # a probe the network cannot solve (no operating point at some step), or a
+            # site's program the solver could not bring to optimal (only optimal is ever
+            # used): no step from these data
+            self.log.append(Iteration(rho, False, math.nan, math.nan, math.nan, math.nan,
+                                      kind=kind))
+            return None
+        return here, new, datas
+
+    def predict(self, best: Coupled, rho: float) -> Coupled:
+        """``best`` with the prediction of the linearisation around it as built: a probe
+        at radius ``rho`` with each of its devices ``rho`` x its own size larger and no
+        probe device where the plan has none, valued against the network with its own
+        ESS sites bonded (as :func:`essize.plans.evaluate` values it). The loop's probes
+        put a device at every candidate site, so that the program may add one there, and
+        their ESS bond the tracks at every candidate station: a plan's value in them is
+        that of the plan in another network (on the example's supercapacitor case,
+        ``both``'s plan was predicted 4.5 % low at rho = 1/512, the loop's new plans
+        there within 0.2 %). ``best`` as it is where the probe fails; logged as a step
+        of kind "prediction"."""
+        from essize.plans import bonded_study
+        from essize.profiles import profile_cached
+
+        sites = best.alternative.sites
+        own = {}
+        for site, (sub, ess_site) in self.labels.items():
+            sol = sites.get(site)
+            if sol is None:
+                continue
+            roles = (sub if sol.inverter_kw > 0 else None,
+                     ess_site if sol.energy_kwh.sum() > 0 else None)
+            if roles != (None, None):
+                own[site] = roles
+        if not own:
+            return best
+        bonded = bonded_study(self.study, [e for _, e in own.values() if e is not None])
+        reference = self.base if bonded is self.study else profile_cached(bonded,
+                                                                          self.base.sites)
+        lin = dataclasses.replace(self, labels=own, reference=reference).linearise(
+            best, rho, floor=0.0, kind="prediction")
+        if lin is None:
+            return best
+        here, _, datas = lin
+        held = _held(here, best.alternative)
+        held = dataclasses.replace(held, sites={**{s: sol for s, sol in sites.items()
+                                                   if s not in own}, **held.sites})
+        out = Coupled(held, best.evaluation, [], datas)
+        self.log.append(Iteration(rho, True, held.recovered_mwh_per_year,
+                                  best.evaluation.recovered_mwh_per_year,
+                                  held.net_benefit_eur,
+                                  best.evaluation.net_benefit_eur_per_year,
+                                  kind="prediction"))
+        return out
+
     def run(self, best: Coupled, iterations: int, rho: float = 1.0,
             predict_centre: bool = False) -> Coupled:
         """Up to ``iterations`` steps from ``best``, the first of trust-region radius
@@ -492,47 +599,14 @@ class _Loop:
         stale (its thresholds were moved): the first linearisation's model at it (the
         capacities held) is its prediction, and it becomes a candidate."""
         from essize.plans import evaluate, plan_of
-        from essize.sizing import SiteData
 
         for n_iter in range(iterations):
             self.progress.advance()
-            current = best.alternative.sites
-            step_kw = {site: rho * s for site, s in site_scales(current, self.labels).items()}
-            step_kwh = {site: s * PROBE_SECONDS / 3600.0 for site, s in step_kw.items()}
-            inv_probe, ess_probe, ess_energy = {}, {}, {}
-            for site, (sub, ess_site) in self.labels.items():
-                sol = current.get(site)
-                if sub is not None:
-                    inv_probe[sub] = (float(sol.inverter_kw) if sol else 0.0) + step_kw[site]
-                if ess_site is not None:
-                    ess_probe[ess_site] = (float(sol.power_kw.sum()) if sol else 0.0) \
-                        + step_kw[site]
-                    ess_energy[ess_site] = (float(sol.energy_kwh.sum()) if sol else 0.0) \
-                        + step_kwh[site]
-            probe = probe_study(self.study, inv_probe, ess_probe,
-                                best.alternative.thresholds, ess_energy)
-            try:
-                runs = simulate_runs(probe)
-            except ConvergenceError:
-                # a probe the network cannot solve (no operating point at some step): a
-                # smaller step around the best plan instead
-                self.log.append(Iteration(rho, False, math.nan, math.nan, math.nan,
-                                          math.nan))
-                rho *= 0.25
+            lin = self.linearise(best, rho)
+            if lin is None:
+                rho *= 0.25         # a smaller step around the best plan instead
                 continue
-            windows, meters = probe_windows(self.study, self.reference, runs, self.labels,
-                                            self.econ.ac_per_dc)
-            datas = {site: SiteData.from_windows(site, windows[site], storage=ess is not None)
-                     for site, (_, ess) in self.labels.items()}
-            try:
-                here, new = self.solve_all(best, datas, meters, step_kw, step_kwh)
-            except SolverError:
-                # a site's program the solver could not bring to optimal (only optimal is
-                # ever used): no step from these data; a smaller trust region instead
-                self.log.append(Iteration(rho, False, math.nan, math.nan, math.nan,
-                                          math.nan))
-                rho *= 0.25
-                continue
+            here, new, datas = lin
             # the best plan valued in this linearisation (its capacities held): a fresh
             # prediction of it, from a probe nearer to it as the trust region shrinks; a
             # candidate (its plan and simulation are the best's)

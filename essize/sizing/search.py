@@ -27,10 +27,19 @@ The round's trials are simulated together on the local cores
 (:func:`essize.workers.map_runs`), and then the plan with every site's best improving
 change at once (where changes at several sites improve it). The best of these replaces
 the plan if its simulated net benefit is higher by more than ``GAIN_TOL`` of it (at least
-``GAIN_TOL_EUR``), and f doubles (up to ``SEARCH_MAX_STEP``); else f halves. The search
-ends when f falls below ``SEARCH_MIN_STEP`` or after ``SEARCH_ROUNDS`` rounds. Its
-result has no prediction of its own: the loop values it in a fresh linearisation
-(:func:`essize.sizing.coupling.couple`).
+``GAIN_TOL_EUR``), and f doubles (up to ``SEARCH_MAX_STEP``); else f halves. A plan
+already simulated in the search (a device removed, tried again after a round that did not
+gain) is not simulated again.
+
+The search has converged when f falls below ``SEARCH_MIN_STEP``: no change of the sizes
+of ``SEARCH_MIN_STEP`` or more of them, no device removed or added and no threshold
+moved gains. Every round that gains is followed by another, so a plan the search returns
+after converging has had its whole neighbourhood tried. ``SEARCH_ROUNDS`` only bounds the
+time: a search stopped there says so (:class:`SearchEnd`, in the verification and the
+report), since its plan's neighbourhood may still hold a better one. (A cap of 10 rounds
+stopped the example's supercapacitor ESS plan right after a round that gained, and
+removing one of its ESS then earned 1.1 % more.) Its result has no prediction of its own:
+the loop values it in a fresh linearisation (:func:`essize.sizing.coupling.couple`).
 """
 
 from __future__ import annotations
@@ -60,7 +69,7 @@ from essize.workers import map_runs
 SEARCH_STEP = 0.25        # the first relative change of a size [-]
 SEARCH_MAX_STEP = 0.5     # ... doubled after a round that gains, up to this [-]
 SEARCH_MIN_STEP = 0.06    # the search ends when the change falls below this [-]
-SEARCH_ROUNDS = 10        # rounds of trials at most
+SEARCH_ROUNDS = 40        # rounds of trials at most: a bound on the time, not a criterion
 
 
 def neighbours(alt: Any, labels: dict[str, tuple[str | None, str | None]], f: float,
@@ -132,32 +141,88 @@ def combined(alt: Any, better: list[Any]) -> Any:
     return dataclasses.replace(alt, sites=sites) if len(done) > 1 else None
 
 
+@dataclasses.dataclass(frozen=True)
+class SearchEnd:
+    """How a local search ended: ``rounds`` run (``gains`` of them improving the plan),
+    ``converged`` (the step fell below ``SEARCH_MIN_STEP``: no trial of the last rounds
+    gained) or stopped at ``SEARCH_ROUNDS``, the relative step ``step`` it ended at and the
+    plans it simulated (``trials``)."""
+
+    rounds: int
+    gains: int
+    converged: bool
+    step: float
+    trials: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"rounds": self.rounds, "gains": self.gains, "converged": self.converged,
+                "final_step": self.step, "trials": self.trials,
+                "round_cap": SEARCH_ROUNDS}
+
+
+def describe(end: dict[str, Any]) -> str:
+    """One sentence for the report on how a search ended (:meth:`SearchEnd.to_dict`)."""
+    def rounds(n: int) -> str:
+        return f"{n} round{'' if n == 1 else 's'}"
+
+    if end["converged"]:
+        return (f"the local search converged in {rounds(end['rounds'])} ({end['gains']} "
+                f"improved the plan): at its last steps, down to "
+                f"{200 * end['final_step']:.3g} % of a size, no size changed, no device "
+                f"removed or added and no threshold moved gains more than "
+                f"{100 * GAIN_TOL:.3g} %")
+    return (f"the local search stopped at its cap of {rounds(end['round_cap'])} while still "
+            f"finding gains (step {100 * end['final_step']:.0f} %): a better plan may lie "
+            f"near this one")
+
+
 def local_search(study: Study, best: Coupled, labels: dict[str, tuple[str | None,
                                                                       str | None]],
-                 log: list[Iteration], progress: Any = NO_PROGRESS) -> Coupled:
+                 log: list[Iteration], progress: Any = NO_PROGRESS
+                 ) -> tuple[Coupled, SearchEnd]:
     """The plan of ``best`` polished by the pattern search of the module docstring: the
-    best plan found (``best`` itself if no trial beats it). Each round is logged with
-    rho = 0 and no prediction (the round's best plan, accepted or not)."""
+    best plan found (``best`` itself if no trial beats it) and how the search ended. Each
+    round is logged with rho = 0 and no prediction (the round's best plan, accepted or
+    not)."""
+    from essize.plans import plan_of, plan_yaml
+
     techs = tuple(study.sizing.technologies)
     span = threshold_range(study)
     current, f = best, SEARCH_STEP
-    for _ in range(SEARCH_ROUNDS):
+    seen: dict[str, Any] = {}           # a plan's YAML -> its evaluation (None: unsolved)
+
+    def key(alt: Any) -> str:
+        return plan_yaml(plan_of(study, alt))
+
+    def evaluated(alts: list[Any]) -> list[Any]:
+        keys = [key(alt) for alt in alts]
+        todo = {k: alt for k, alt in zip(keys, alts, strict=True) if k not in seen}
+        done = map_runs(_trial, [(study, alt) for alt in todo.values()])
+        seen.update(zip(todo, done, strict=True))
+        return [seen[k] for k in keys]
+
+    seen[key(current.alternative)] = current.evaluation
+    rounds = gains = 0
+    converged = False
+    while rounds < SEARCH_ROUNDS:
+        rounds += 1
         progress.advance()
         trials = neighbours(current.alternative, labels, f, techs)
         trials += threshold_trials(current.alternative, labels, span,
                                    THRESHOLD_STEP * (span[1] - span[0]) * f / SEARCH_STEP)
         if not trials:
+            converged = True
             break
         top = current.evaluation.net_benefit_eur_per_year
         tol = max(GAIN_TOL * abs(top), GAIN_TOL_EUR)
-        evs = map_runs(_trial, [(study, alt) for alt in trials])
+        evs = evaluated(trials)
         scored = sorted(((ev.net_benefit_eur_per_year, k) for k, ev in enumerate(evs)
                          if ev is not None), reverse=True)
         pick = Coupled(trials[scored[0][1]], evs[scored[0][1]]) if scored else None
         # the improving changes of several sites at once: one trial more
         both = combined(current.alternative, [trials[k] for v, k in scored if v > top + tol])
         if both is not None:
-            ev = _trial(study, both)
+            ev = evaluated([both])[0]
             if ev is not None and (pick is None or ev.net_benefit_eur_per_year
                                    > pick.evaluation.net_benefit_eur_per_year):
                 pick = Coupled(both, ev)
@@ -167,10 +232,11 @@ def local_search(study: Study, best: Coupled, labels: dict[str, tuple[str | None
                                  math.nan, pick.evaluation.net_benefit_eur_per_year,
                                  kind="search"))
         if better:
-            current = pick
+            current, gains = pick, gains + 1
             f = min(2.0 * f, SEARCH_MAX_STEP)
             continue
         f *= 0.5
         if f < SEARCH_MIN_STEP:
+            converged = True
             break
-    return current
+    return current, SearchEnd(rounds, gains, converged, f, len(seen) - 1)

@@ -90,7 +90,8 @@ def _coupled_verification(study: Study, alts: dict[str, AlternativeResult],
 
     per = {a: _verification_row(a, alts[a], c.evaluation) | {
         "iterations": len(c.iterations), "network_in_loop": True,
-        "iteration_log": [it.to_dict() for it in c.iterations]}
+        "iteration_log": [it.to_dict() for it in c.iterations],
+        "local_search": c.search.to_dict() if c.search is not None else None}
         for a, c in coupled.items() if alts[a].recovered_mwh_per_year > 0}
     kept = None
     if best not in per and alts[best].recovered_mwh_per_year > 0:
