@@ -277,10 +277,18 @@ def _per_year(prof: ProfileResult, values: dict[str, Any]) -> dict[str, float]:
     """Sums over every run's steps of per-step powers [W] (functions of a NetworkRun),
     each window weighted as in the sizing program (days x the period's share), in MWh/yr."""
     out = dict.fromkeys(values, 0.0)
-    for (_scenario, run_key), rows in prof.periods.groupby(["scenario", "run"], sort=False):
+    # each run's days and summed period scales, in the order the runs first appear (a run
+    # key names its scenario where there are several)
+    per = prof.periods
+    days: dict[str, float] = {}
+    scales: dict[str, float] = {}
+    for key, d, sc in zip(per["run"].tolist(), per["days_per_year"].tolist(),
+                          per["scale"].tolist(), strict=True):
+        days.setdefault(key, float(d))
+        scales[key] = scales.get(key, 0.0) + float(sc)
+    for run_key, d in days.items():
         run = prof.runs[run_key]
-        weight = float(rows["days_per_year"].iloc[0]) * (
-            float(rows["scale"].sum()) if run.periodic else 1.0)
+        weight = d * (scales[run_key] if run.periodic else 1.0)
         k = run.dt_s / 3.6e9 * weight
         for name, f in values.items():
             out[name] += float(np.sum(f(run))) * k

@@ -235,7 +235,20 @@ def _rows(run: NetworkRun, row: Any) -> np.ndarray:
 
 
 _CACHE: OrderedDict[tuple, ProfileResult] = OrderedDict()
-CACHE_SIZE = 2   # profiles kept per process (a day at 1 s holds tens of MB)
+# profiles kept per process: the latest CACHE_SIZE at least, and up to CACHE_MAX while
+# all of them hold no more than CACHE_STEPS network steps (two service days at 1 s of
+# three load scenarios, a day holding tens of MB; the example's steady-state windows are
+# 3,000 steps). Evaluating an ESS plan uses three profiles (the network, the network with
+# the plan's ESS sites bonded, the plan), which two entries evicted in turn, each
+# evaluation simulating the bonded network again: the local search's storage trials cost
+# 0.31 s each, 0.24 s with the three kept.
+CACHE_SIZE = 2
+CACHE_MAX = 8
+CACHE_STEPS = 2 * 3 * 70_400
+
+
+def _steps(prof: ProfileResult) -> int:
+    return sum(len(run.t_s) for run in prof.runs.values())
 
 
 def physics_key(study: Study, sites: pd.DataFrame | None = None) -> tuple:
@@ -295,7 +308,8 @@ def profile_cached(study: Study, sites: pd.DataFrame | None = None,
         return dataclasses.replace(_CACHE[key], study=study)
     result = profile(study, tt=tt, sites=sites, progress=progress)
     _CACHE[key] = result
-    while len(_CACHE) > CACHE_SIZE:
+    while len(_CACHE) > CACHE_SIZE and (len(_CACHE) > CACHE_MAX or sum(
+            map(_steps, _CACHE.values())) > CACHE_STEPS):
         _CACHE.popitem(last=False)
     return result
 
@@ -351,12 +365,19 @@ def outages(study: Study, names: list[str]) -> list[dict[str, Any]]:
             for n in names if n in subs]
 
 
+_NO_ROWS = pd.DataFrame({"site": pd.Series(dtype=object), "period": pd.Series(dtype=object),
+                         "t_s": pd.Series(dtype=float), "surplus_kw": pd.Series(dtype=float),
+                         "demand_kw": pd.Series(dtype=float)})
+
+
 def _tidy(run: NetworkRun, attributed: tuple[np.ndarray, np.ndarray], sel: np.ndarray,
           sites: pd.DataFrame, period: str) -> pd.DataFrame:
     """The tidy rows (site, period, t_s, surplus_kw, demand_kw) of a period's steps."""
     surplus, demand = attributed
     t = run.t_s[sel]
     n_t, n_s = len(t), len(sites)
+    if n_s == 0:       # no sites (a caller that wants only the network's figures)
+        return _NO_ROWS
     return pd.DataFrame({
         "site": np.tile(sites["site"].to_numpy(), n_t), "period": period,
         "t_s": np.repeat(t, n_s), "surplus_kw": surplus[sel].ravel() / 1e3,

@@ -104,6 +104,39 @@ def test_an_ess_is_worn_by_its_simulated_discharge(small) -> None:
     assert ev.capital_eur == pytest.approx(1000.0 * 2.0 + 30.0 * 600.0, rel=1e-12)
 
 
+def test_evaluating_ess_plans_in_turn_simulates_only_the_plans(small, monkeypatch) -> None:
+    """An ESS plan's evaluation uses three profiles (the network, the network bonded at
+    its ESS sites, the plan): all three stay in the profile cache, so that a second plan
+    with its ESS at the same sites simulates only itself (two entries evicted in turn,
+    and each evaluation simulated the bonded network again)."""
+    from collections import OrderedDict
+
+    from essize import profiles
+
+    monkeypatch.setattr(profiles, "_CACHE", OrderedDict())
+    simulated: list = []
+    real = profiles.profile
+
+    def counting(study, *args, **kwargs):
+        simulated.append(study)
+        return real(study, *args, **kwargs)
+
+    monkeypatch.setattr(profiles, "profile", counting)
+
+    def plan(kw: float) -> Plan:
+        return Plan(ess=[EssPlan(site="B", technology="supercapacitor", energy_kwh=2.0,
+                                 power_kw=kw)])
+
+    first = evaluate(small, plan(600.0))
+    assert len(simulated) == 3          # the network, bonded at B, with the plan
+    second = evaluate(small, plan(500.0))
+    assert len(simulated) == 4          # only the new plan
+    assert evaluate(small, plan(600.0)).net_benefit_eur_per_year == \
+        first.net_benefit_eur_per_year
+    assert len(simulated) == 4          # the first plan again: all from the cache
+    assert second.net_benefit_eur_per_year != first.net_benefit_eur_per_year
+
+
 def test_metered_peaks_by_hand() -> None:
     """A substation drawing 1 MW for 5 min and 4 MW for 5 min of a 30 min window, nothing
     else: its 15-min metered peak is (5 x 4 + 5 x 1) / 15 = 1.667 MW; over 5 min, 4 MW."""
