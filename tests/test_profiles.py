@@ -346,6 +346,27 @@ def test_a_scenario_at_scale_one_is_the_study_as_given(prof: ProfileResult,
     assert list(prof.profiles["scenario"].unique()) == ["base"]
 
 
+def test_a_scenario_study_is_built_once_per_study(study: Study) -> None:
+    """A study's scenario studies are built once (its check builds them, its simulation
+    needs them again): the same study and scenario give the same frozen object; an equal
+    study that is another object gets its own, equal to it."""
+    from essize.config import scenario_study
+
+    two = study_with(study, {"scenarios": [
+        {"name": "average", "days_per_year": 250.0},
+        {"name": "busy", "days_per_year": 50.0, "load_factor_scale": 1.5}]})
+    busy = two.scenarios[1]
+    first = scenario_study(two, busy)
+    assert scenario_study(two, busy) is first
+    assert first.timetable.periods[0].load_factor == pytest.approx(
+        1.5 * two.timetable.periods[0].load_factor, rel=1e-12)
+    other = study_with(two, {})
+    again = scenario_study(other, other.scenarios[1])
+    assert again is not first
+    assert again == first
+    assert scenario_study(two, two.scenarios[0]) is not first
+
+
 def test_heavier_load_scenario_regenerates_more(two_scenarios: ProfileResult) -> None:
     per = two_scenarios.periods.set_index(["scenario", "period"])
     for p in PERIODS:

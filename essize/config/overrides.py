@@ -4,6 +4,7 @@ on a validated study, and the study of one scenario."""
 from __future__ import annotations
 
 import copy
+from collections import OrderedDict
 from collections.abc import Iterable
 from typing import Any
 
@@ -146,9 +147,31 @@ def apply_overrides(data: dict, overrides: Iterable[str]) -> tuple[dict, set[tup
     return data, paths
 
 
+# the latest scenario studies, by the identity of the study and the scenario (both frozen):
+# a study is checked by building its scenarios' studies (check_scenarios) and simulated by
+# building them again (essize.profiles.profile), each a validation of the whole study
+_SCENARIO_STUDIES: OrderedDict[tuple[int, int], tuple[Study, Scenario, Study]] = \
+    OrderedDict()
+SCENARIO_STUDIES_KEPT = 32
+
+
 def scenario_study(study: Study, scenario: Scenario) -> Study:
     """The study of one scenario: load factors scaled, changes applied, no scenarios
-    block. ConfigError if the result is not a valid study (e.g. a load factor above 2)."""
+    block. ConfigError if the result is not a valid study (e.g. a load factor above 2).
+    The same study and scenario objects give the same (frozen) result, built once."""
+    key = (id(study), id(scenario))
+    hit = _SCENARIO_STUDIES.get(key)
+    if hit is not None and hit[0] is study and hit[1] is scenario:
+        _SCENARIO_STUDIES.move_to_end(key)
+        return hit[2]
+    variant = _scenario_study(study, scenario)
+    _SCENARIO_STUDIES[key] = (study, scenario, variant)
+    while len(_SCENARIO_STUDIES) > SCENARIO_STUDIES_KEPT:
+        _SCENARIO_STUDIES.popitem(last=False)
+    return variant
+
+
+def _scenario_study(study: Study, scenario: Scenario) -> Study:
     changes: dict[str, Any] = {"scenarios": None}
     if study.timetable is not None and scenario.load_factor_scale != 1.0:
         f = scenario.load_factor_scale
