@@ -240,8 +240,8 @@ _CACHE: OrderedDict[tuple, ProfileResult] = OrderedDict()
 # three load scenarios, a day holding tens of MB; the example's steady-state windows are
 # 3,000 steps). Evaluating an ESS plan uses three profiles (the network, the network with
 # the plan's ESS sites bonded, the plan), which two entries evicted in turn, each
-# evaluation simulating the bonded network again: the local search's storage trials cost
-# 0.31 s each, 0.24 s with the three kept.
+# evaluation simulating the bonded network again: a local-search storage trial on the
+# example's supercapacitor case took 0.28-0.31 s, 0.12-0.16 s with the three kept.
 CACHE_SIZE = 2
 CACHE_MAX = 8
 CACHE_STEPS = 2 * 3 * 70_400
@@ -377,7 +377,7 @@ def _tidy(run: NetworkRun, attributed: tuple[np.ndarray, np.ndarray], sel: np.nd
     t = run.t_s[sel]
     n_t, n_s = len(t), len(sites)
     if n_s == 0:       # no sites (a caller that wants only the network's figures)
-        return _NO_ROWS
+        return _NO_ROWS.copy()     # callers insert columns into what they get
     return pd.DataFrame({
         "site": np.tile(sites["site"].to_numpy(), n_t), "period": period,
         "t_s": np.repeat(t, n_s), "surplus_kw": surplus[sel].ravel() / 1e3,

@@ -492,7 +492,8 @@ def verification_table(v: dict[str, Any]) -> fmt.Table | None:
         if v.get("local_search"):
             from essize.sizing.search import describe
 
-            notes.append(describe(v["local_search"]).capitalize() + ".")
+            text = describe(v["local_search"])
+            notes.append(text[:1].upper() + text[1:] + ".")
     return fmt.Table(["Quantity", "Unit", "Predicted", "Simulated", "Difference [%]"], rows,
                      [False, False, True, True, True], notes,
                      f"Verification in the network: the {v['alternative']} plan")

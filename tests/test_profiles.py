@@ -20,7 +20,7 @@ import pytest
 
 from essize.config import Study, load_study, study_with, validate_study
 from essize.network import NetworkModel, NetworkRun, solve
-from essize.profiles import ProfileResult, attribute, candidate_sites, profile
+from essize.profiles import ProfileResult, attribute, candidate_sites, profile, reattribute
 from tests.helpers_line import EXAMPLE, three_station_data
 
 # identities that hold by construction, after sums of up to ~1e5 terms of both signs
@@ -365,6 +365,16 @@ def test_a_scenario_study_is_built_once_per_study(study: Study) -> None:
     assert again is not first
     assert again == first
     assert scenario_study(two, two.scenarios[0]) is not first
+
+
+def test_no_sites_give_no_rows_every_time(prof: ProfileResult) -> None:
+    """Profiles attributed to no sites have no rows, and so again the next time (the
+    empty rows are not shared: a caller inserts columns into what it gets)."""
+    empty = prof.sites.iloc[:0]
+    for _ in range(2):
+        again = reattribute(prof, empty)
+        assert len(again.profiles) == 0
+        assert "scenario" in again.profiles.columns
 
 
 def test_heavier_load_scenario_regenerates_more(two_scenarios: ProfileResult) -> None:

@@ -31,15 +31,18 @@ the plan if its simulated net benefit is higher by more than ``GAIN_TOL`` of it 
 already simulated in the search (a device removed, tried again after a round that did not
 gain) is not simulated again.
 
-The search has converged when f falls below ``SEARCH_MIN_STEP``: no change of the sizes
-of ``SEARCH_MIN_STEP`` or more of them, no device removed or added and no threshold
-moved gains. Every round that gains is followed by another, so a plan the search returns
-after converging has had its whole neighbourhood tried. ``SEARCH_ROUNDS`` only bounds the
-time: a search stopped there says so (:class:`SearchEnd`, in the verification and the
-report), since its plan's neighbourhood may still hold a better one. (A cap of 10 rounds
-stopped the example's supercapacitor ESS plan right after a round that gained, and
-removing one of its ESS then earned 1.1 % more.) Its result has no prediction of its own:
-the loop values it in a fresh linearisation (:func:`essize.sizing.coupling.couple`).
+The search has converged when f falls below ``SEARCH_MIN_STEP``: at its last steps (f
+halving from the last gain down to the least at or above ``SEARCH_MIN_STEP``) no size
+changed, no device removed or added and no threshold moved gains more than the
+tolerance. Every round that gains is followed by another, so a plan the search returns
+after converging has had its whole neighbourhood tried at those steps.
+``SEARCH_ROUNDS`` only bounds the time: a search stopped there says so
+(:class:`SearchEnd`, in the verification and the report), since its plan's
+neighbourhood may still hold a better one. (A cap of 10 rounds stopped the example's
+supercapacitor ESS plan right after a round that gained, and removing one of its ESS
+then earned 1.1 % more.) Its result has no prediction of its own: the loop steps once
+more from it and values the plan it chooses in the linearisation around it as built
+(:func:`essize.sizing.coupling.couple`).
 """
 
 from __future__ import annotations
@@ -170,7 +173,7 @@ def describe(end: dict[str, Any]) -> str:
                 f"improved the plan): at its last steps, down to "
                 f"{200 * end['final_step']:.3g} % of a size, no size changed, no device "
                 f"removed or added and no threshold moved gains more than "
-                f"{100 * GAIN_TOL:.3g} %")
+                f"{100 * GAIN_TOL:.3g} % (and {GAIN_TOL_EUR:,.0f} EUR/yr)")
     return (f"the local search stopped at its cap of {rounds(end['round_cap'])} while still "
             f"finding gains (step {100 * end['final_step']:.0f} %): a better plan may lie "
             f"near this one")
