@@ -329,7 +329,7 @@ def profile(study: Study, tt: TimetableResult | None = None,
     bar.stage("network and profiles", total=len(scenarios) * n_periods)
     sites = candidate_sites(study) if sites is None else sites.reset_index(drop=True)
     several = len(scenarios) > 1
-    frames, period_frames, runs = [], [], {}
+    frames, period_rows, runs = [], [], {}
     first_tt = None
     for sc in scenarios:
         variant = scenario_study(study, sc) if study.scenarios else study
@@ -339,22 +339,26 @@ def profile(study: Study, tt: TimetableResult | None = None,
             sc_tt = tt if (tt is not None and not study.scenarios) else timetable_cached(variant)
             first_tt = first_tt or sc_tt
             fleets = sc_tt.fleets
-        prof, periods, sc_runs = _profile_scenario(variant, fleets, sites)
+        prof, rows, sc_runs = _profile_scenario(variant, fleets, sites)
         bar.advance(n_periods)
         key = {name: f"{sc.name}/{name}" if several else name for name in sc_runs}
-        periods["run"] = periods["run"].map(key)
         runs.update({key[name]: run for name, run in sc_runs.items()})
-        prof.insert(0, "scenario", sc.name)
-        periods.insert(0, "scenario", sc.name)
-        periods.insert(1, "days_per_year", sc.days_per_year)
-        frames.append(prof)
-        period_frames.append(periods)
+        if len(sites):
+            prof.insert(0, "scenario", sc.name)
+            frames.append(prof)
+        period_rows += [{"scenario": sc.name, "days_per_year": sc.days_per_year,
+                         **row, "run": key[row["run"]]} for row in rows]
     table = pd.DataFrame([{"scenario": sc.name, "days_per_year": sc.days_per_year,
                            "load_factor_scale": sc.load_factor_scale,
                            "out_of_service": outages(study, sc.out_of_service),
                            "changes": dict(sc.changes)} for sc in scenarios])
-    return ProfileResult(study, sites, pd.concat(frames, ignore_index=True),
-                         pd.concat(period_frames, ignore_index=True), runs, first_tt, table)
+    # one frame for all the rows (a trial of the sizing's search wants only the figures
+    # of a network without sites: no tidy rows, few pandas calls)
+    profiles = (pd.concat(frames, ignore_index=True) if frames
+                else _NO_ROWS.copy().assign(scenario=pd.Series(dtype=object))
+                [["scenario", *_NO_ROWS.columns]])
+    return ProfileResult(study, sites, profiles, pd.DataFrame(period_rows), runs, first_tt,
+                         table)
 
 
 def outages(study: Study, names: list[str]) -> list[dict[str, Any]]:
@@ -439,13 +443,16 @@ class _RunPeriod:
 
 
 def _profile_scenario(study: Study, fleets: dict[str, Fleet], sites: pd.DataFrame
-                      ) -> tuple[pd.DataFrame, pd.DataFrame, dict[str, NetworkRun]]:
-    """One scenario's profiles, period rows and network runs."""
+                      ) -> tuple[pd.DataFrame | None, list[dict[str, Any]],
+                                 dict[str, NetworkRun]]:
+    """One scenario's profiles (None without sites), period rows (the columns of
+    ``ProfileResult.periods`` but the scenario's) and network runs."""
     model = NetworkModel.from_study(study)
     done = map_runs(simulate_fleet, [(model, fleet) for fleet in fleets.values()],
                     min_work=RUN_POOL_MIN_WORK)
     runs = dict(zip(fleets, done, strict=True))
-    attributed = {name: attribute(run, sites) for name, run in runs.items()}  # once per run
+    attributed = ({name: attribute(run, sites) for name, run in runs.items()}  # once a run
+                  if len(sites) else {})
     period_rows, frames = [], []
     periods_of = (study.timetable.periods if study.timetable is not None else
                   [_RunPeriod("run", float(runs["run"].t_s[0]),
@@ -455,7 +462,8 @@ def _profile_scenario(study: Study, fleets: dict[str, Fleet], sites: pd.DataFram
         run = runs[run_name]
         sel = _rows(run, p)
         window_h = (p.headway_s if run.periodic else (p.end_s - p.start_s)) / 3600
-        frames.append(_tidy(run, attributed[run_name], sel, sites, p.name))
+        if len(sites):
+            frames.append(_tidy(run, attributed[run_name], sel, sites, p.name))
         res = run.result
         k = run.dt_s / 3.6e6 / window_h
         ac = res.p_sub_ac_w[sel]
@@ -481,9 +489,12 @@ def _profile_scenario(study: Study, fleets: dict[str, Fleet], sites: pd.DataFram
             "max_train_voltage_v": float(np.nanmax(np.where(np.isfinite(run.km[sel]),
                                                             res.v_train_v[sel], np.nan)))
             if sel.any() else np.nan})
-    periods = pd.DataFrame(period_rows)
-    periods["burnt_share_pct"] = 100 * periods["resistor_kwh_per_h"] / \
-        periods["regenerated_kwh_per_h"].where(periods["regenerated_kwh_per_h"] > 0)
-    periods["curtailed_pct"] = 100 * periods["curtailed_kwh_per_h"] / \
-        periods["traction_kwh_per_h"].where(periods["traction_kwh_per_h"] > 0)
-    return pd.concat(frames, ignore_index=True), periods, runs
+    for row in period_rows:
+        row["burnt_share_pct"] = _pct(row["resistor_kwh_per_h"], row["regenerated_kwh_per_h"])
+        row["curtailed_pct"] = _pct(row["curtailed_kwh_per_h"], row["traction_kwh_per_h"])
+    return (pd.concat(frames, ignore_index=True) if frames else None), period_rows, runs
+
+
+def _pct(part: float, whole: float) -> float:
+    """100 part / whole [%], NaN where whole is not positive."""
+    return 100.0 * part / whole if whole > 0 else math.nan

@@ -23,6 +23,7 @@ from hypothesis import strategies as st
 
 from essize.config import Technology, study_with
 from essize.sizing import Economics, SiteData, SiteProgram, crf
+from essize.sizing.program import screened
 
 RTOL = 1e-6      # interior-point optimum against a closed form or a simplex optimum
 W = 1e5          # window repetitions a year
@@ -639,6 +640,94 @@ def test_storage_that_accumulates_over_many_pulses_equals_linprog() -> None:
     assert ours.objective_keur * 1e3 == pytest.approx(fun, rel=RTOL)
     assert ours.energy_kwh[0] == pytest.approx(x[cols["E0"]][0], rel=1e-4)
     assert ours.energy_kwh[0] > max(s) * 20 / 3600      # more than the largest pulse
+
+
+# --------------------------------------------------------------------------------------
+# the screen: no ESS pays, proved by a small relaxation (essize.sizing.program.screened)
+
+
+def _screen(data, techs, e, charge=False):
+    return screened(data, tuple(techs), charge, e, "CLARABEL", "test")
+
+
+def test_the_screen_is_exact_at_the_pulses_break_even() -> None:
+    """The pulse's margin per kW is linear (module docstring): 1 % above break-even the
+    screen proves that nothing pays (with the program's objective at no device), 1 %
+    below it cannot, and the program does invest."""
+    t = tech()
+    a_e = 1.0                                                # EUR/kWh/yr
+    e_per_kw = 0.9 * TAU_S / 3600                            # kWh stored per kW
+    break_even = W * 0.1 * 0.81 * TAU_S / 3600 - a_e * e_per_kw   # EUR/kW/yr
+    above = econ([t], {"t": a_e}, {"t": 1.01 * break_even})
+    nothing = _screen(pulse(), [t], above)
+    assert nothing is not None
+    full = solve(pulse(), [t], above)
+    assert full.power_kw[0] == 0.0
+    assert nothing.power_kw[0] == 0.0
+    assert nothing.energy_kwh[0] == 0.0
+    assert nothing.recovered_kwh_per_year == 0.0
+    assert nothing.objective_keur == pytest.approx(full.objective_keur, abs=1e-6)
+    below = econ([t], {"t": a_e}, {"t": 0.99 * break_even})
+    assert _screen(pulse(), [t], below) is None
+    assert solve(pulse(), [t], below).power_kw[0] == pytest.approx(S_KW, rel=RTOL)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_the_screen_agrees_with_the_program(seed: int) -> None:
+    """Random sites and costs around break-even: without a demand charge the screen
+    proves "nothing pays" exactly where the program builds nothing (it is exact for
+    small sizes); with one, wherever it proves it the program builds nothing, at the
+    objective it gives (the demand charge on the metered peak)."""
+    rng = np.random.default_rng(100 + seed)
+    techs = [tech(name="sc", charge_efficiency=0.95, discharge_efficiency=0.95,
+                  soc_min=0.25, max_c_rate_per_h=500.0),
+             tech(name="li", charge_efficiency=0.92, discharge_efficiency=0.92, soc_min=0.1,
+                  soc_max=0.9, max_c_rate_per_h=2.0)][: 1 + seed % 2]
+    data = random_site(rng)
+    outcomes = set()
+    for scale in (1.0, 30.0, 100.0, 300.0, 1000.0, 3000.0):
+        e = econ(techs, a_e={"sc": scale * 60.0, "li": scale * 6.0},
+                 a_p={"sc": scale * 2.0, "li": scale * 2.0},
+                 wear={"sc": 0.001, "li": 0.02}, price=0.12)
+        for charge in (0.0, 40.0):
+            e = dataclasses.replace(e, demand_charge=charge)
+            program = SiteProgram(data, tuple(techs), charge > 0, devices=(True, False))
+            full = program.solve(e, True, False)
+            builds = full.energy_kwh.sum() > 0 or full.power_kw.sum() > 0
+            nothing = _screen(data, techs, e, charge > 0)
+            if nothing is not None:
+                assert not builds, (scale, charge, full.energy_kwh, full.power_kw)
+                # the interior-point optimum of "nothing" is a few 1e-9 kEUR off zero
+                assert nothing.objective_keur == pytest.approx(full.objective_keur,
+                                                               rel=RTOL, abs=1e-6)
+            elif charge == 0.0:
+                assert builds, (scale, full.objective_keur)
+            outcomes.add((charge, nothing is not None))
+    # both verdicts occur without the demand charge, and the screen proves "nothing pays"
+    # with it too, so no case is vacuous
+    assert {(0.0, True), (0.0, False), (40.0, True)} <= outcomes
+
+
+def test_a_screened_site_builds_no_program(monkeypatch) -> None:
+    """solve_cached: where the screen proves nothing pays, no program is built (that is
+    the time it saves), and the solution is the screen's; where it cannot, the program
+    is built and solved."""
+    import essize.sizing.program as program
+
+    t = tech()
+    key = ("screen-test", None)
+    dear = econ([t], {"t": 1.0}, {"t": 1e6})
+    monkeypatch.setattr(program, "_PROGRAMS", program.OrderedDict())
+    sol, build_s = program.solve_cached(pulse(), key, "ess", ("A",), (t,), False, dear,
+                                        True, False, "CLARABEL", "test")
+    assert sol.power_kw[0] == 0.0
+    assert build_s == 0.0
+    assert not program._PROGRAMS
+    cheap = econ([t], {"t": 1.0}, {"t": 1.0})
+    sol, _ = program.solve_cached(pulse(), key, "ess", ("A",), (t,), False, cheap,
+                                  True, False, "CLARABEL", "test")
+    assert sol.power_kw[0] == pytest.approx(S_KW, rel=RTOL)
+    assert len(program._PROGRAMS) == 1
 
 
 def test_a_sweep_over_prices_re_solves_the_compiled_programs(monkeypatch) -> None:
