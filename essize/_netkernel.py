@@ -131,34 +131,56 @@ def _threshold(v, on_v, droop, cap, sign, kink):
 
 
 @_inline
+def _capped_sink(v, on_v, droop, cap, kink):
+    """P_cap / V^2 [S] where a converter taking power above its threshold is at its cap,
+    else 0 (network._capped_sink)."""
+    ramp, _ = _soft_relu(v - on_v, kink)
+    vs = max(v, 1.0)
+    return cap / vs**2 if ramp / droop > cap / vs else 0.0
+
+
+@_inline
 def _currents(v, p, caps, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop, e_ch, e_dis,
               e_droop, u_max, u_full, u_zero, g_diag, use_slopes, near, clip, c, i_out,
               d_out):
     """Injected currents I(V) [A] and the slopes dI/dV [S] of every node
-    (network._device_currents, law by law)."""
+    (network._device_currents, law by law; a converter at its cap taking power from the
+    line is a candidate for the exact slope as a constant-power load is)."""
     kink = c[KINK]
     g_ground = 0.0
+    g_cand = 0.0
+    exact_ok = use_slopes and near
     for s in range(n_s):
         ramp, d_ramp = _soft_relu(u0[s] - v[s], kink)
         i_out[s] = ramp / r_s[s]
-        d_out[s] = -d_ramp / r_s[s]
+        d_diode = -d_ramp / r_s[s]
         if inv_on[s] < np.inf:   # an inverter (none: it would add -0.0, changing nothing)
             i_inv, d_inv = _threshold(v[s], inv_on[s], inv_droop[s], inv_max[s], -1.0, kink)
             i_out[s] += i_inv
-            d_out[s] += d_inv
-        g_ground += max(-d_out[s], 0.0)
+            sink = _capped_sink(v[s], inv_on[s], inv_droop[s], inv_max[s], kink) \
+                if exact_ok else 0.0
+            if sink > 0.0:
+                g_cand += sink
+                g_ground += max(-(d_diode + 0.0), 0.0)
+            else:
+                g_ground += max(-(d_diode + d_inv), 0.0)
+            d_out[s] = d_diode + d_inv
+        else:
+            d_out[s] = d_diode
+            g_ground += max(-d_diode, 0.0)
     for e in range(n_e):
         k = n_s + e
         i_c, d_c = _threshold(v[k], e_ch[e], e_droop[e], caps[e, 0], -1.0, kink)
         i_d, d_d = _threshold(v[k], e_dis[e], e_droop[e], caps[e, 1], 1.0, kink)
         i_out[k] = i_c + i_d
         d_out[k] = d_c + d_d
+        if exact_ok:
+            g_cand += _capped_sink(v[k], e_ch[e], e_droop[e], caps[e, 0], kink)
     for k in range(n_s + n_e, n_b):
         i_out[k] = 0.0
         d_out[k] = 0.0
     n_tr = len(p)
     span = u_full - u_zero
-    g_cand = 0.0
     for j in range(n_tr):
         k = n_b + j
         vt = v[k]
@@ -192,6 +214,18 @@ def _currents(v, p, caps, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop, e_
                 d_out[k] = pj / vs**2
             g_ground += max(-d_out[k], 0.0)
     if g_cand > 0.0 and g_ground > 2.0 * g_cand:
+        for s in range(n_s):
+            if inv_on[s] < np.inf:
+                sink = _capped_sink(v[s], inv_on[s], inv_droop[s], inv_max[s], kink)
+                if sink > 0.0:
+                    ramp, d_ramp = _soft_relu(u0[s] - v[s], kink)
+                    d_out[s] = -d_ramp / r_s[s] + sink
+        for e in range(n_e):
+            k = n_s + e
+            sink = _capped_sink(v[k], e_ch[e], e_droop[e], caps[e, 0], kink)
+            if sink > 0.0:
+                d_out[k] = sink + _threshold(v[k], e_dis[e], e_droop[e], caps[e, 1], 1.0,
+                                             kink)[1]
         for j in range(n_tr):
             k = n_b + j
             pj = p[j]

@@ -73,7 +73,7 @@ PERIODIC_PASSES = 60  # bisection passes for a cyclic state of charge over a win
 PERIODIC_TOL = 1e-6   # of the capacity: a state of charge this close is periodic
 FIXED_POINT_PASSES = 4   # passes of the fixed point before bisection alone
 MEAN_CYCLES = 20      # cycles averaged where no periodic state of charge exists
-WARM_START_MIN_STEPS = 1024  # below this many steps, no further halving for warm starts
+WARM_START_MIN_STEPS = 32  # below this many steps, no further halving for warm starts
 KINK_V = 0.5          # half-width of the rounded corner of diode and converter laws [V]
 
 
@@ -438,6 +438,18 @@ def _threshold_device(v: np.ndarray, on_v: np.ndarray, droop_ohm: np.ndarray,
     return current, slope
 
 
+def _capped_sink(v: np.ndarray, on_v: np.ndarray, droop_ohm: np.ndarray,
+                 cap_w: np.ndarray) -> np.ndarray:
+    """P_cap / V^2 [S] where a converter that takes power above its threshold (an
+    inverter, a charging ESS: :func:`_threshold_device` with ``sign`` = -1) is at its
+    power cap, else 0: the magnitude of its exact slope there, dI/dV = P_cap / V^2 (a
+    constant-power sink, I = -P_cap / V), which the iteration matrix takes as a negative
+    conductance only where :func:`_device_currents` keeps exact slopes."""
+    ramp, _ = _soft_relu(v - on_v, KINK_V)
+    vs = np.maximum(v, 1.0)
+    return np.where(ramp / droop_ohm > cap_w / vs, cap_w / vs**2, 0.0)
+
+
 def _device_currents(model: NetworkModel, v: np.ndarray, p: np.ndarray, n_sub: int,
                      g_diag: np.ndarray | None = None, caps: np.ndarray | None = None,
                      local: np.ndarray | None = None, clip: bool = True
@@ -454,10 +466,10 @@ def _device_currents(model: NetworkModel, v: np.ndarray, p: np.ndarray, n_sub: i
     # an inverter above its on-voltage
     ramp, d_ramp = _soft_relu(model.u0_v - vs, KINK_V)
     i_s = ramp / model.r_ohm
-    d_s = -d_ramp / model.r_ohm
+    d_diode = -d_ramp / model.r_ohm
     i_inv, d_inv = _threshold_device(vs, model.inv_on_v, model.inv_droop_ohm,
                                      model.inv_max_w, -1.0)
-    i_s, d_s = i_s + i_inv, d_s + d_inv
+    i_s = i_s + i_inv
     # trains: constant power, traction curtailed below U_full
     vt_safe = np.maximum(vt, 1.0)
     load = p > 0
@@ -492,28 +504,50 @@ def _device_currents(model: NetworkModel, v: np.ndarray, p: np.ndarray, n_sub: i
     # choppers) hold at least twice the negative conductance kept: with every diode
     # blocked and the choppers silent, a few weak ones could make the iteration matrix
     # indefinite (its common mode) and send the iteration the wrong way.
+    # A converter at its power cap taking power from the line (an inverter, a charging
+    # ESS) is a constant-power sink too: its slope is taken the same way (admittance, or
+    # exact where kept), else the iteration converges only linearly while it is capped
+    # (by about 2 P_cap / V^2 over its node's conductance an iteration: 0.085 for the
+    # example's 921 kW inverter, 5-10 iterations more a step).
     near = np.zeros((len(v), 1), dtype=bool) if local is None else local[:, None]
+    n_e = model.n_ess
+    ve = v[:, n_s:n_s + n_e]
+    if model.ess is not None:
+        ess = model.ess
+        cap_c, cap_d = (caps[..., 0], caps[..., 1]) if caps is not None else (ess.p_max_w,) * 2
     if g_diag is not None:
         cand = load & full & (exact < 0.5 * g_diag) & near
-        g_ground = (np.maximum(-d_s, 0.0).sum(axis=1)
+        sink_s = _capped_sink(vs, model.inv_on_v, model.inv_droop_ohm, model.inv_max_w)
+        cand_s = (sink_s > 0.0) & near
+        sink_e = (_capped_sink(ve, ess.v_ch, ess.droop_ohm, cap_c) if model.ess is not None
+                  else np.zeros((len(v), 0)))
+        cand_e = (sink_e > 0.0) & near
+        # the ground: conducting diodes, inverters (but those that are candidates), and
+        # regenerating trains and choppers
+        g_ground = (np.maximum(-(d_diode + np.where(cand_s, 0.0, d_inv)), 0.0).sum(axis=1)
                     + np.maximum(-np.where(load, 0.0, d_regen), 0.0).sum(axis=1))
-        grounded = g_ground > 2.0 * np.where(cand, exact, 0.0).sum(axis=1)
-        keep = cand & grounded[:, None]
+        negative = (np.where(cand_s, sink_s, 0.0).sum(axis=1)
+                    + np.where(cand_e, sink_e, 0.0).sum(axis=1)
+                    + np.where(cand, exact, 0.0).sum(axis=1))
+        grounded = (g_ground > 2.0 * negative)[:, None]
+        keep, keep_s, keep_e = cand & grounded, cand_s & grounded, cand_e & grounded
+        d_inv = np.where(keep_s, sink_s, d_inv)
     else:
         keep = np.zeros_like(exact, dtype=bool)
+        keep_e, sink_e = None, None
+    d_s = d_diode + d_inv
     exact = np.where(keep, exact, -exact)
     d_t = np.where(load, np.where(full, exact, np.where(fading, -i_lim / span, 0.0)),
                    d_regen)
     # cross bonds: plain junctions
-    n_e = model.n_ess
     bonds = np.zeros((len(v), n_sub - n_s - n_e))
     if model.ess is None:
         return (np.concatenate([i_s, bonds, i_t], axis=1),
                 np.concatenate([d_s, bonds, d_t], axis=1))
-    ve, ess = v[:, n_s:n_s + n_e], model.ess
-    cap_c, cap_d = (caps[..., 0], caps[..., 1]) if caps is not None else (ess.p_max_w,) * 2
     i_c, d_c = _threshold_device(ve, ess.v_ch, ess.droop_ohm, cap_c, -1.0)
     i_d, d_d = _threshold_device(ve, ess.v_dis, ess.droop_ohm, cap_d, +1.0)
+    if keep_e is not None:
+        d_c = np.where(keep_e, sink_e, d_c)
     return (np.concatenate([i_s, i_c + i_d, bonds, i_t], axis=1),
             np.concatenate([d_s, d_c + d_d, bonds, d_t], axis=1))
 

@@ -251,13 +251,36 @@ def _steps(prof: ProfileResult) -> int:
     return sum(len(run.t_s) for run in prof.runs.values())
 
 
+# the latest studies' key texts, by the identity of the (frozen) study and the fields left
+# out: a plan's evaluation asks for its scenarios' keys twice (the timetable, the profile)
+# and each dump of a whole study costs about 1 ms
+_KEY_TEXTS: OrderedDict[tuple[int, frozenset], tuple[Study, str, str]] = OrderedDict()
+KEY_TEXTS_KEPT = 64
+_PHYSICS_EXCLUDED = frozenset({"name", "description", "sizing"})
+_TIMETABLE_EXCLUDED = frozenset({"name", "description", "sizing", "supply", "scenarios"})
+
+
+def _key_text(study: Study, exclude: frozenset) -> tuple[str, str]:
+    """The study without the fields ``exclude`` as sorted JSON, and its SHA-256 (hex);
+    the same study object gives them again without a dump."""
+    key = (id(study), exclude)
+    hit = _KEY_TEXTS.get(key)
+    if hit is not None and hit[0] is study:
+        _KEY_TEXTS.move_to_end(key)
+        return hit[1], hit[2]
+    text = json.dumps(study.model_dump(mode="json", exclude=set(exclude)), sort_keys=True)
+    digest = hashlib.sha256(text.encode()).hexdigest()
+    _KEY_TEXTS[key] = (study, text, digest)
+    while len(_KEY_TEXTS) > KEY_TEXTS_KEPT:
+        _KEY_TEXTS.popitem(last=False)
+    return text, digest
+
+
 def physics_key(study: Study, sites: pd.DataFrame | None = None) -> tuple:
     """What a study's profiles depend on: everything but its name, description and
     sizing block (the economics), and the candidate sites."""
-    data = study.model_dump(mode="json", exclude={"name", "description", "sizing"})
-    text = json.dumps(data, sort_keys=True)
     names = tuple(sites["site"]) if sites is not None else None
-    return hashlib.sha256(text.encode()).hexdigest(), names
+    return _key_text(study, _PHYSICS_EXCLUDED)[1], names
 
 
 _TIMETABLES: OrderedDict[str, TimetableResult] = OrderedDict()
@@ -278,10 +301,7 @@ def timetable_cached(study: Study) -> TimetableResult:
     supply (an outage). A scenario's own changes are already in its study. Kept in this
     process and, across processes, in the on-disk cache (:mod:`essize.cache`: the same
     inputs, and the source of :data:`TIMETABLE_MODULES`); returned with this study."""
-    data = study.model_dump(mode="json", exclude={"name", "description", "sizing", "supply",
-                                                  "scenarios"})
-    text = json.dumps(data, sort_keys=True)
-    key = hashlib.sha256(text.encode()).hexdigest()
+    text, key = _key_text(study, _TIMETABLE_EXCLUDED)
     if key in _TIMETABLES:
         _TIMETABLES.move_to_end(key)
         result = _TIMETABLES[key]
