@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import math
 from contextlib import contextmanager
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from functools import lru_cache
 
 import numpy as np
@@ -552,10 +552,91 @@ def _device_currents(model: NetworkModel, v: np.ndarray, p: np.ndarray, n_sub: i
             np.concatenate([d_s, d_c + d_d, bonds, d_t], axis=1))
 
 
+# the parameters in which two models without storage may differ and still share the
+# solutions of steps (solve's ``base``): the inverters'
+_INVERTER_FIELDS = frozenset({"inv_on_v", "inv_max_w", "inv_droop_ohm", "inv_eta"})
+
+
+def _same_but_inverters(a: NetworkModel, b: NetworkModel) -> bool:
+    """Whether two models without storage differ in their inverters only (the conductors,
+    substations, trains' limits and everything else the same)."""
+    if a.ess is not None or b.ess is not None:
+        return False
+    for f in fields(NetworkModel):
+        if f.name in _INVERTER_FIELDS:
+            continue
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+            if not (isinstance(x, np.ndarray) and isinstance(y, np.ndarray)
+                    and x.shape == y.shape and np.array_equal(
+                        x, y, equal_nan=x.dtype.kind == "f" and y.dtype.kind == "f")):
+                return False
+        elif x != y:
+            return False
+    return True
+
+
+def shared_steps(model: NetworkModel, base_model: NetworkModel, base: NetworkResult
+                 ) -> np.ndarray:
+    """The steps (bool per step) whose solution under ``base_model`` (``base``) also
+    solves ``model``, a model that differs from it in its inverters only
+    (:func:`_same_but_inverters`): where every inverter passes the same current (within
+    ``TOL_A``, the solver's own balance test) at the base's substation voltages under both
+    models' laws (:func:`_threshold_device`; an inverter that is off under both, or
+    passes less than either power cap, sees no change), the node balances of the step
+    are those of the base's solution, residual for residual; and where an inverter's
+    efficiency differs (one added or removed) it passes no current (within ``TOL_A``), so
+    that the AC powers are the base's too. None of them where the models differ in
+    more."""
+    if not _same_but_inverters(model, base_model):
+        return np.zeros(len(base.p_loss_w), dtype=bool)
+    return _shared(model, base_model, base)
+
+
+def _shared(model: NetworkModel, base_model: NetworkModel, base: NetworkResult
+            ) -> np.ndarray:
+    """:func:`shared_steps` for models known to differ in their inverters only."""
+    view, keep = _node_view(model)
+    base_view, _ = _node_view(base_model)
+    vs = base.v_sub_v[:, keep]
+    i_new, _ = _threshold_device(vs, view.inv_on_v, view.inv_droop_ohm, view.inv_max_w, -1.0)
+    i_old, _ = _threshold_device(vs, base_view.inv_on_v, base_view.inv_droop_ohm,
+                                 base_view.inv_max_w, -1.0)
+    idle = np.abs(i_old) <= TOL_A
+    other_eta = view.inv_eta != base_view.inv_eta
+    return np.all((np.abs(i_new - i_old) <= TOL_A) & (idle | ~other_eta), axis=1)
+
+
+def _solve_from_base(model: NetworkModel, km: np.ndarray, track: np.ndarray,
+                     p_demand_w: np.ndarray, base: tuple[NetworkModel, NetworkResult],
+                     tol_v: float, max_iter: int, t_s: np.ndarray | None
+                     ) -> NetworkResult | None:
+    """:func:`solve` for a model without storage that differs from ``base``'s model in
+    its inverters only (None otherwise): the steps whose solution the base's also is
+    (:func:`shared_steps`) taken from it, the others solved. Equal to a fresh solve to the
+    solver's tolerance: each taken step's balances are those the base converged to, which
+    a fresh solve would reach to within ``tol_v``."""
+    base_model, base_res = base
+    if len(base_res.p_loss_w) != len(km) or not _same_but_inverters(model, base_model):
+        return None
+    rows = np.flatnonzero(~_shared(model, base_model, base_res))
+    parts = {f: getattr(base_res, f) for f in NetworkResult.__dataclass_fields__}
+    if len(rows):
+        sub = solve(model, km[rows], track[rows] if np.ndim(track) else track,
+                    p_demand_w[rows], tol_v=tol_v, max_iter=max_iter,
+                    t_s=None if t_s is None else t_s[rows])
+        for f in parts:
+            merged = parts[f].copy()
+            merged[rows] = getattr(sub, f)
+            parts[f] = merged
+    return NetworkResult(**parts)
+
+
 def solve(model: NetworkModel, km: np.ndarray, track: np.ndarray, p_demand_w: np.ndarray,
           *, dt_s: float | None = None, tol_v: float = 1e-6, max_iter: int = 100,
           t_s: np.ndarray | None = None, e0_j: np.ndarray | None = None,
-          cache: StepCache | None = None, periodic: bool = False) -> NetworkResult:
+          cache: StepCache | None = None, periodic: bool = False,
+          base: tuple[NetworkModel, NetworkResult] | None = None) -> NetworkResult:
     """Solve the network at every time step.
 
     km : train chainages [km] (steps, trains), NaN when out of service;
@@ -577,7 +658,16 @@ def solve(model: NetworkModel, km: np.ndarray, track: np.ndarray, p_demand_w: np
     kernel, the same rule by a cheaper route: a run solved step by step in one call
     (:func:`_solve_storage_seq`, every ESS followed), and with one ESS a window whose
     passes share ``cache`` by the walk of :func:`_solve_storage_one`.
+
+    ``base`` (model, result): the same steps solved for a model that differs from this
+    one in its inverters only (a plan beside the plan perturbed): its steps' solutions
+    are taken where they solve this model too, and only the others solved
+    (:func:`_solve_from_base`); ignored for any other model.
     """
+    if base is not None and model.ess is None:
+        reused = _solve_from_base(model, km, track, p_demand_w, base, tol_v, max_iter, t_s)
+        if reused is not None:
+            return reused
     full, (model, keep) = model, _node_view(model)
     km = np.asarray(km, dtype=float)
     p = np.where(np.isfinite(km), np.asarray(p_demand_w, dtype=float), 0.0)
@@ -1661,8 +1751,13 @@ def _cycle_mean(model: NetworkModel, fleet, track: np.ndarray, p: np.ndarray,
     return NetworkResult(**fields)
 
 
-def simulate_fleet(model: NetworkModel, fleet) -> NetworkRun:
+def simulate_fleet(model: NetworkModel, fleet, base: NetworkRun | None = None
+                   ) -> NetworkRun:
     """Solve the network at every step of a :class:`~essize.timetable.Fleet`.
+
+    ``base``: the same fleet simulated on a model that differs from this one in its
+    inverters only (without storage): the steps it solves for this model too are taken
+    from it (:func:`solve`'s ``base``).
 
     Trains are on the up track (0) when running up or standing at a terminal, on the down
     track (1) when running down; their demand is the fleet's pantograph power (interval
@@ -1677,8 +1772,14 @@ def simulate_fleet(model: NetworkModel, fleet) -> NetworkRun:
     # window repeated, where no periodic state exists)
     cache = StepCache(len(fleet.t_s))
     cyclic = fleet.periodic and model.ess is not None and model.ess.cyclic
+    same_fleet = (base is not None and base.dt_s == fleet.dt_s
+                  and np.array_equal(base.t_s, fleet.t_s)
+                  and np.array_equal(base.km, fleet.km, equal_nan=True)
+                  and np.array_equal(base.result.p_demand_w,
+                                     np.where(np.isfinite(fleet.km), p, 0.0)))
     result = solve(model, fleet.km, track, p, dt_s=fleet.dt_s, t_s=fleet.t_s, cache=cache,
-                   periodic=cyclic)
+                   periodic=cyclic,
+                   base=(base.model, base.result) if same_fleet and base is not None else None)
     if cyclic:
         # a periodic window needs a periodic state of charge e0 = F(e0), F the energy the
         # window ends with; F rises with e0 (slope 1 while the storage never fills or

@@ -335,7 +335,8 @@ def metered_peaks_kw(prof: ProfileResult, interval_s: float) -> np.ndarray:
 
 def evaluate(study: Study, plan: Plan, baseline: ProfileResult | None = None,
              keep: bool = False, progress: ProgressLike = None,
-             sites: pd.DataFrame | None = None) -> PlanEvaluation:
+             sites: pd.DataFrame | None = None, near: Plan | None = None
+             ) -> PlanEvaluation:
     """Simulate the plan in the study's network and value it against the network without
     it (``baseline``: that network's profile, simulated when not given). ``keep``: also
     keep the simulation with the plan (``simulated``). ``progress``
@@ -344,7 +345,12 @@ def evaluate(study: Study, plan: Plan, baseline: ProfileResult | None = None,
     profiles attribute to (default all, :func:`essize.profiles.candidate_sites`); the
     figures do not depend on them (they come from the network runs), so a caller that
     only wants the figures may give none (an empty frame) and skip the per-site
-    profiles."""
+    profiles. ``near``: a plan of inverters only (a local search's current plan) beside
+    this one, also of inverters only: the steps whose solution in the network with it
+    also solves the network with this plan are taken from it
+    (:func:`essize.network.simulate_fleet`), the figures equal to a simulation afresh to
+    the solver's tolerance (the network with ``near`` is simulated afresh, or reused
+    from this process's cache)."""
     from essize.profiles import candidate_sites, profile_cached
     from essize.sizing import Economics
 
@@ -354,8 +360,12 @@ def evaluate(study: Study, plan: Plan, baseline: ProfileResult | None = None,
     sites = candidate_sites(study) if sites is None else sites
     base = baseline or profile_cached(study, sites,
                                       progress=prefixed(progress, "without the plan"))
+    shared = None
+    if near is not None and not near.ess and not plan.ess and not plan.is_empty:
+        shared = (profile_cached(study_with_plan(study, near), sites)
+                  if not near.is_empty else base)
     with_plan = profile_cached(study_with_plan(study, plan), sites,
-                               progress=prefixed(progress, "with the plan")) \
+                               progress=prefixed(progress, "with the plan"), base=shared) \
         if not plan.is_empty else base
     econ = Economics.from_sizing(study)
     # an ESS node bonds both tracks at its site (its feeders reach both conductor rails):

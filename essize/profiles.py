@@ -315,17 +315,23 @@ def timetable_cached(study: Study) -> TimetableResult:
 
 
 def profile_cached(study: Study, sites: pd.DataFrame | None = None,
-                   tt: TimetableResult | None = None, progress: ProgressLike = None
-                   ) -> ProfileResult:
+                   tt: TimetableResult | None = None, progress: ProgressLike = None,
+                   base: ProfileResult | None = None) -> ProfileResult:
     """:func:`profile`, reused when only the economics (or the name) changed since a
     recent call in this process: a sweep over prices and costs then re-solves the sizing
     without simulating the network again. ``progress``: as in :func:`profile` (a reused
-    result is the stage ``network and profiles (reused)``)."""
+    result is the stage ``network and profiles (reused)``). ``base``: as in
+    :func:`profile`; a profile computed from one is not kept (a later call simulates
+    afresh), so that a plan's evaluation never depends on what was simulated before it,
+    and the cache keeps the profiles such calls share (the network without devices, the
+    plan perturbed)."""
     key = physics_key(study, sites)
     if key in _CACHE:
         _CACHE.move_to_end(key)
         as_progress(progress).stage("network and profiles (reused)")
         return dataclasses.replace(_CACHE[key], study=study)
+    if base is not None:
+        return profile(study, tt=tt, sites=sites, progress=progress, base=base)
     result = profile(study, tt=tt, sites=sites, progress=progress)
     _CACHE[key] = result
     while len(_CACHE) > CACHE_SIZE and (len(_CACHE) > CACHE_MAX or sum(
@@ -335,14 +341,18 @@ def profile_cached(study: Study, sites: pd.DataFrame | None = None,
 
 
 def profile(study: Study, tt: TimetableResult | None = None,
-            sites: pd.DataFrame | None = None, progress: ProgressLike = None
-            ) -> ProfileResult:
+            sites: pd.DataFrame | None = None, progress: ProgressLike = None,
+            base: ProfileResult | None = None) -> ProfileResult:
     """Timetable, network and per-site profiles of a study, for each of its load
     scenarios (see the module docstring). ``tt``: the timetable of the study as given
     (used when it has no scenarios block); ``sites``: the candidate sites to attribute to
     (rows of :func:`candidate_sites`; default all of them); ``progress``
     (:mod:`essize.progress`): the stage ``network and profiles``, counted in scenarios x
-    periods, advanced as each scenario's simulations finish."""
+    periods, advanced as each scenario's simulations finish. ``base``: the profile of a
+    study whose network differs from this one's in its inverters only (a plan beside
+    this one): each run takes the steps whose solution is also this network's from the
+    base's run of the same fleet (:func:`essize.network.simulate_fleet`), equal to a
+    fresh simulation to the solver's tolerance."""
     scenarios = study.scenario_list
     n_periods = len(study.timetable.periods) if study.timetable is not None else 1
     bar = as_progress(progress)
@@ -359,9 +369,10 @@ def profile(study: Study, tt: TimetableResult | None = None,
             sc_tt = tt if (tt is not None and not study.scenarios) else timetable_cached(variant)
             first_tt = first_tt or sc_tt
             fleets = sc_tt.fleets
-        prof, rows, sc_runs = _profile_scenario(variant, fleets, sites)
+        key = {name: f"{sc.name}/{name}" if several else name for name in fleets}
+        base_runs = {name: base.runs.get(k) for name, k in key.items()} if base else {}
+        prof, rows, sc_runs = _profile_scenario(variant, fleets, sites, base_runs)
         bar.advance(n_periods)
-        key = {name: f"{sc.name}/{name}" if several else name for name in sc_runs}
         runs.update({key[name]: run for name, run in sc_runs.items()})
         if len(sites):
             prof.insert(0, "scenario", sc.name)
@@ -462,13 +473,17 @@ class _RunPeriod:
         return (self.end_s - self.start_s) / 3600.0
 
 
-def _profile_scenario(study: Study, fleets: dict[str, Fleet], sites: pd.DataFrame
+def _profile_scenario(study: Study, fleets: dict[str, Fleet], sites: pd.DataFrame,
+                      base_runs: dict[str, NetworkRun | None] | None = None
                       ) -> tuple[pd.DataFrame | None, list[dict[str, Any]],
                                  dict[str, NetworkRun]]:
     """One scenario's profiles (None without sites), period rows (the columns of
-    ``ProfileResult.periods`` but the scenario's) and network runs."""
+    ``ProfileResult.periods`` but the scenario's) and network runs (``base_runs``: per
+    fleet, a run whose steps it may share, :func:`profile`)."""
     model = NetworkModel.from_study(study)
-    done = map_runs(simulate_fleet, [(model, fleet) for fleet in fleets.values()],
+    base_runs = base_runs or {}
+    done = map_runs(simulate_fleet, [(model, fleet, base_runs.get(name))
+                                     for name, fleet in fleets.items()],
                     min_work=RUN_POOL_MIN_WORK)
     runs = dict(zip(fleets, done, strict=True))
     attributed = ({name: attribute(run, sites) for name, run in runs.items()}  # once a run

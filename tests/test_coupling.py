@@ -152,6 +152,28 @@ def test_evaluate_of_the_chosen_plan_is_the_verification(line, sized) -> None:
             v["simulated_net_benefit_eur_per_year"], rel=1e-9)
 
 
+def test_a_trial_beside_its_plan_is_valued_as_simulated_afresh(line, sized) -> None:
+    """The local search's trials share the steps of the plan they perturb
+    (``evaluate(..., near=plan)``): each trial's figures equal its evaluation afresh to
+    1e-9, and the evaluation afresh is not taken from one that shared steps."""
+    chosen = plan_of(line, sized.alternatives["reversible"])
+    assert chosen.inverters
+    first = chosen.inverters[0]
+    trials = [chosen.model_copy(update={"inverters": [
+                  first.model_copy(update={"power_kw": first.power_kw * f}),
+                  *chosen.inverters[1:]]}) for f in (0.8, 1.2)]
+    trials.append(chosen.model_copy(update={"inverters": [
+        i.model_copy(update={"on_voltage_v": i.on_voltage_v + 3.0})
+        for i in chosen.inverters]}))
+    for trial in trials:
+        beside = evaluate(line, trial, near=chosen)
+        afresh = evaluate(line, trial)
+        for key in ("net_benefit_eur_per_year", "recovered_mwh_per_year",
+                    "burnt_reduction_mwh_per_year", "losses_reduction_mwh_per_year"):
+            assert getattr(beside, key) == pytest.approx(getattr(afresh, key), rel=1e-9,
+                                                         abs=1e-9), key
+
+
 def test_both_is_never_below_ess_or_reversible(sized) -> None:
     """``both`` contains every plan of ``ess`` and of ``reversible``: in the network its
     net benefit is at least theirs (it starts from the better one and keeps it unless
@@ -235,7 +257,7 @@ def test_the_local_search_takes_what_a_trial_gains(line, sized, monkeypatch) -> 
     simulated: list[str] = []
 
     def recording_map(fn, jobs, **kw):          # in this process, each plan remembered
-        simulated.extend(plan_yaml(plan_of(line, alt)) for _, alt in jobs)
+        simulated.extend(plan_yaml(plan_of(line, alt)) for _, alt, *_ in jobs)
         return [fn(*job) for job in jobs]
 
     monkeypatch.setattr(search, "map_runs", recording_map)

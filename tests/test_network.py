@@ -27,6 +27,7 @@ from essize.network import (
     NetworkModel,
     NetworkResult,
     rectifier_source,
+    shared_steps,
     simulate_fleet,
     solve,
 )
@@ -912,6 +913,65 @@ def test_zero_power_voltage_is_configurable() -> None:
     """The module docstring names U_zero's key: ``supply.zero_power_voltage_v``."""
     m = NetworkModel.from_study(validate_study(_supply(zero_power_voltage_v=350)))
     assert m.u_zero_v == pytest.approx(350.0, rel=1e-12)
+
+
+def _with_inverters(model: NetworkModel, inverters: dict[int, tuple[float, float]]
+                    ) -> NetworkModel:
+    """The model with an inverter (rating [kW], on-voltage [V]) at the given substations
+    (by index), at the example's droop and efficiency."""
+    n = len(model.x_m)
+    on, cap = np.full(n, np.inf), np.zeros(n)
+    droop, eta = np.full(n, 0.01), np.ones(n)
+    for k, (kw, volts) in inverters.items():
+        on[k], cap[k], eta[k] = volts, kw * 1e3, 0.97
+    return dataclasses.replace(model, inv_on_v=on, inv_max_w=cap, inv_droop_ohm=droop,
+                               inv_eta=eta)
+
+
+@pytest.mark.parametrize("change", ["larger", "removed", "added", "threshold"])
+def test_a_run_beside_a_plan_shares_the_steps_its_solution_solves(
+        metro_model: NetworkModel, metro_tt: TimetableResult, change: str) -> None:
+    """A network that differs from a solved one in its inverters only (a local search's
+    trial) takes the steps whose solution solves it too from that run, and solves the
+    rest: every result equals a fresh simulation to well within the solver's tolerance
+    (1e-6 V; here 1e-10 V), the taken steps are the base's, and some steps are taken and
+    some solved again (so neither path is vacuous)."""
+    plan = {0: (900.0, 800.0), 7: (700.0, 800.0)}
+    trial = {"larger": {0: (1100.0, 800.0), 7: (700.0, 800.0)},
+             "removed": {0: (900.0, 800.0)},
+             "added": {**plan, 3: (300.0, 800.0)},
+             "threshold": {0: (900.0, 805.0), 7: (700.0, 805.0)}}[change]
+    base_model = _with_inverters(metro_model, plan)
+    model = _with_inverters(metro_model, trial)
+    fleet = metro_tt.fleets["am-peak"]
+    base = simulate_fleet(base_model, fleet)
+    fresh = simulate_fleet(model, fleet)
+    shared = simulate_fleet(model, fleet, base=base)
+    taken = shared_steps(model, base_model, base.result)
+    assert 0 < taken.sum() < len(taken)
+    np.testing.assert_array_equal(shared.result.v_nodes[taken], base.result.v_nodes[taken])
+    np.testing.assert_allclose(shared.result.v_nodes, fresh.result.v_nodes, rtol=0,
+                               atol=1e-6, equal_nan=True)
+    for name in ("p_sub_w", "p_sub_ac_w", "p_resistor_w", "p_loss_w"):
+        a, b = getattr(shared.result, name).sum(), getattr(fresh.result, name).sum()
+        assert a == pytest.approx(b, rel=1e-9, abs=1e-3), name
+    assert abs(shared.energy_balance()["residual_relative"]) < 1e-9
+
+
+def test_a_network_that_differs_in_more_than_its_inverters_shares_nothing(
+        metro_model: NetworkModel, metro_tt: TimetableResult) -> None:
+    """Another rail resistance (or anything but the inverters) changes every step's
+    solution: no step is taken from the base, and the run is the fresh one, bit for
+    bit."""
+    base_model = _with_inverters(metro_model, {0: (900.0, 800.0)})
+    model = dataclasses.replace(_with_inverters(metro_model, {0: (1000.0, 800.0)}),
+                                r_track_ohm_per_m=1.01 * metro_model.r_track_ohm_per_m)
+    fleet = metro_tt.fleets["am-peak"]
+    base = simulate_fleet(base_model, fleet)
+    assert not shared_steps(model, base_model, base.result).any()
+    shared = simulate_fleet(model, fleet, base=base)
+    fresh = simulate_fleet(model, fleet)
+    np.testing.assert_array_equal(shared.result.v_nodes, fresh.result.v_nodes)
 
 
 @pytest.mark.parametrize(("inverters", "load_scale"), [

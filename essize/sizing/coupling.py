@@ -721,13 +721,15 @@ def _move_thresholds(study: Study, best: Coupled, labels: dict[str, tuple[str | 
 
 
 def evaluate_or_none(study: Study, alt: Any, base: ProfileResult | None,
-                     sites: Any = None) -> Any:
+                     sites: Any = None, near: Any = None) -> Any:
     """The simulated evaluation of an alternative's plan (:func:`essize.plans.evaluate`,
-    ``base`` and ``sites`` as there), None where the network cannot solve it."""
+    ``base`` and ``sites`` as there; ``near``: an alternative whose plan is evaluate's
+    ``near``), None where the network cannot solve it."""
     from essize.plans import evaluate, plan_of
 
     try:
-        return evaluate(study, plan_of(study, alt), base, sites=sites)
+        return evaluate(study, plan_of(study, alt), base, sites=sites,
+                        near=None if near is None else plan_of(study, near))
     except ConvergenceError:
         return None
 

@@ -122,13 +122,16 @@ def neighbours(alt: Any, labels: dict[str, tuple[str | None, str | None]], f: fl
     return trials
 
 
-def _trial(study: Study, alt: Any) -> Any:
+def _trial(study: Study, alt: Any, near: Any = None) -> Any:
     """The simulated evaluation of a trial plan (None where the network cannot solve
     it), against the study's own network without devices and without per-site profiles
-    (the figures do not depend on them): a job for the local cores."""
+    (the figures do not depend on them): a job for the local cores. ``near``: the plan
+    the trial perturbs, whose steps an inverter trial shares where they solve it too
+    (:func:`essize.plans.evaluate`)."""
     from essize.profiles import candidate_sites
 
-    return evaluate_or_none(study, alt, None, sites=candidate_sites(study).iloc[:0])
+    return evaluate_or_none(study, alt, None, sites=candidate_sites(study).iloc[:0],
+                            near=near)
 
 
 def combined(alt: Any, better: list[Any]) -> Any:
@@ -200,7 +203,7 @@ def local_search(study: Study, best: Coupled, labels: dict[str, tuple[str | None
     def evaluated(alts: list[Any]) -> list[Any]:
         keys = [key(alt) for alt in alts]
         todo = {k: alt for k, alt in zip(keys, alts, strict=True) if k not in seen}
-        done = map_runs(_trial, [(study, alt) for alt in todo.values()])
+        done = map_runs(_trial, [(study, alt, current.alternative) for alt in todo.values()])
         seen.update(zip(todo, done, strict=True))
         return [seen[k] for k in keys]
 
@@ -242,4 +245,10 @@ def local_search(study: Study, best: Coupled, labels: dict[str, tuple[str | None
         if f < SEARCH_MIN_STEP:
             converged = True
             break
+    if current is not best:
+        # the plan found, simulated afresh: its trial shared steps with the plan before
+        # it (equal to the solver's tolerance), its evaluation must not depend on that
+        fresh = _trial(study, current.alternative)
+        if fresh is not None:
+            current = Coupled(current.alternative, fresh)
     return current, SearchEnd(rounds, gains, converged, f, len(seen) - 1)
