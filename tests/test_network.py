@@ -487,6 +487,22 @@ def test_a_reversible_substation_returns_power(model: NetworkModel) -> None:
         2e6 + res.p_sub_w.sum() - res.p_loss_w[0], rel=RTOL_SUM)
 
 
+def test_a_capped_inverter_keeps_the_iteration_quadratic(model: NetworkModel) -> None:
+    """Inverters at their power cap are constant-power sinks: with their exact slope once
+    the iteration is local, three cold steps with both capped converge in 9, 7 and 9
+    Newton iterations (12, 9 and 12 with the admittance slope they had before, the
+    updates then shrinking by a constant factor) and return exactly their caps."""
+    for cap in (0.3e6, 0.5e6):
+        rev = dataclasses.replace(model, inv_on_v=np.array([800.0, 800.0]),
+                                  inv_max_w=np.array([cap, cap]),
+                                  inv_droop_ohm=np.array([0.01, 0.01]))
+        res = solve(rev, np.array([[0.3, 0.7], [0.5, 1.2], [0.2, 1.6]]),
+                    np.zeros((3, 2), dtype=int),
+                    np.array([[-2e6, 5e5], [-3e6, -1e6], [-1.5e6, 2e5]]))
+        np.testing.assert_allclose(-res.p_sub_w, cap, rtol=1e-9)
+        assert res.iterations.max() <= 9, res.iterations
+
+
 def test_an_unsaturated_inverter_follows_its_droop(model: NetworkModel) -> None:
     """A 5 MW inverter per substation takes the whole 2 MW: nothing is burnt and each
     substation's reverse current is (V - U_on) / R_d."""
