@@ -557,6 +557,43 @@ def test_study_with_returns_validated_copy(paper: Study) -> None:
     assert variant.environment == paper.environment
 
 
+@pytest.mark.parametrize("changes", [
+    {"supply.ess": [{"site": "Museum", "energy_kwh": 5.0, "power_kw": 500.0,
+                     "charge_above_v": 810.0, "discharge_below_v": 780.0}],
+     "sizing": None},
+    {"train.mass_t": 300.0},
+    {"train.preset": "lu-2009-stock"},
+    {"sizing.technologies": [{"preset": "li-ion"}]},
+    {"timetable.mode": "day", "scenarios": None},
+])
+def test_study_with_validates_what_it_changes_as_a_whole_study_would(changes) -> None:
+    """study_with validates again only the top-level blocks its changes touch and hands
+    the others to the validation as the models they are: the result equals the study
+    validated whole from its dump with the changes applied, and an untouched block is
+    the very same object (a list block: the same entries)."""
+    from essize.config.overrides import set_path
+    from essize.config.presets import resolve_presets
+
+    metro = load_study(Path(__file__).parents[1] / "configs" / "example-metro.yaml")
+    variant = study_with(metro, changes)
+    data = metro.model_dump(exclude_none=True)
+    if "train.preset" in changes:
+        data["train"] = {}
+    for key, value in changes.items():
+        assert set_path(data, tuple(key.split(".")), value, source="change") is None
+    whole = Study.model_validate(resolve_presets(data))
+    assert variant == whole
+    assert variant.model_dump() == whole.model_dump()
+    touched = {key.split(".")[0] for key in changes}
+    for name in ("line", "train", "timetable", "supply", "sizing", "scenarios"):
+        if name not in touched:
+            mine, theirs = getattr(variant, name), getattr(metro, name)
+            if isinstance(theirs, list):    # a new list of the same models
+                assert all(a is b for a, b in zip(mine, theirs, strict=True)), name
+            else:
+                assert mine is theirs, name
+
+
 def test_study_with_no_changes_is_equal(paper: Study) -> None:
     assert study_with(paper, {}) == paper
 

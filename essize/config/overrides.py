@@ -197,8 +197,18 @@ def _scenario_study(study: Study, scenario: Scenario) -> Study:
 def study_with(study: Study, changes: dict[str, Any]) -> Study:
     """A copy of ``study`` with dotted-key changes (``{"train.mass_t": 760}``), validated
     like a study file (so a sweep can never build an impossible study). A value of None
-    removes the key (its default applies)."""
-    data = study.model_dump(exclude_none=True)
+    removes the key (its default applies).
+
+    Only the top-level blocks the changes touch are dumped and validated again; the others
+    go to the validation as the (frozen, validated) models they are, which pydantic takes
+    as they are (``revalidate_instances="never"``): a plan's study changes only ``supply``
+    and ``sizing``, and its line, train and timetable are not validated again (a local
+    search's trial validates its study and its three scenarios' each time)."""
+    touched = {key.split(".", 1)[0] for key in changes}
+    data = {name: (getattr(study, name) if name not in touched
+                   else study.model_dump(include={name}, exclude_none=True).get(name))
+            for name in type(study).model_fields}
+    data = {name: value for name, value in data.items() if value is not None}
     if "train.preset" in changes:   # another preset is another train: start from it
         data["train"] = {}
     problems = []
