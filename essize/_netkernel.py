@@ -161,7 +161,7 @@ def _currents(v, p, caps, n_s, n_e, n_b, u0, r_s, inv_on, inv_max, inv_droop, e_
                 if exact_ok else 0.0
             if sink > 0.0:
                 g_cand += sink
-                g_ground += max(-(d_diode + 0.0), 0.0)
+                g_ground += max(-d_diode, 0.0)     # the ground without it
             else:
                 g_ground += max(-(d_diode + d_inv), 0.0)
             d_out[s] = d_diode + d_inv

@@ -1772,14 +1772,13 @@ def simulate_fleet(model: NetworkModel, fleet, base: NetworkRun | None = None
     # window repeated, where no periodic state exists)
     cache = StepCache(len(fleet.t_s))
     cyclic = fleet.periodic and model.ess is not None and model.ess.cyclic
-    same_fleet = (base is not None and base.dt_s == fleet.dt_s
-                  and np.array_equal(base.t_s, fleet.t_s)
-                  and np.array_equal(base.km, fleet.km, equal_nan=True)
-                  and np.array_equal(base.result.p_demand_w,
-                                     np.where(np.isfinite(fleet.km), p, 0.0)))
+    shared = ((base.model, base.result) if base is not None and base.dt_s == fleet.dt_s
+              and np.array_equal(base.t_s, fleet.t_s)
+              and np.array_equal(base.km, fleet.km, equal_nan=True)
+              and np.array_equal(base.result.p_demand_w,
+                                 np.where(np.isfinite(fleet.km), p, 0.0)) else None)
     result = solve(model, fleet.km, track, p, dt_s=fleet.dt_s, t_s=fleet.t_s, cache=cache,
-                   periodic=cyclic,
-                   base=(base.model, base.result) if same_fleet and base is not None else None)
+                   periodic=cyclic, base=shared)
     if cyclic:
         # a periodic window needs a periodic state of charge e0 = F(e0), F the energy the
         # window ends with; F rises with e0 (slope 1 while the storage never fills or

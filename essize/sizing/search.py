@@ -245,9 +245,10 @@ def local_search(study: Study, best: Coupled, labels: dict[str, tuple[str | None
         if f < SEARCH_MIN_STEP:
             converged = True
             break
-    if current is not best:
+    if current is not best and not current.evaluation.plan.ess:
         # the plan found, simulated afresh: its trial shared steps with the plan before
-        # it (equal to the solver's tolerance), its evaluation must not depend on that
+        # it (equal to the solver's tolerance; a plan with storage shares none), its
+        # evaluation must not depend on that
         fresh = _trial(study, current.alternative)
         if fresh is not None:
             current = Coupled(current.alternative, fresh)
