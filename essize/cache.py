@@ -108,11 +108,11 @@ def load(kind: str, key: str) -> Any | None:
 
 def store(kind: str, key: str, value: Any) -> Path | None:
     """Write ``value`` under ``key`` as every output is written
-    (:func:`essize.io.write_file_atomic`: a temporary file beside it, fsynced, renamed;
+    (:func:`essize.outputs.write_file_atomic`: a temporary file beside it, fsynced, renamed;
     those of killed writers swept away); the path, or None where the folder cannot be
     written."""
     from essize.errors import ConfigError
-    from essize.io import write_file_atomic
+    from essize.outputs import write_file_atomic
 
     folder = cache_dir()
 

@@ -25,7 +25,7 @@ from rich.console import Console
 from rich.markup import escape
 from typer.core import TyperCommand, TyperGroup
 
-from essize import __version__, _threads  # noqa: F401  (before NumPy: one BLAS thread)
+from essize import __version__, blas_threads  # noqa: F401  (before NumPy: one BLAS thread)
 from essize.config import (
     Convention,
     Study,
@@ -34,9 +34,9 @@ from essize.config import (
     supply_warnings,
 )
 from essize.errors import MISSING, ConfigError, EssizeError, ModelError, Problem, SolverError
-from essize.io import check_replaceable
-from essize.preflight import preflight
+from essize.outputs import check_replaceable
 from essize.progress import NO_PROGRESS, Progress, RichProgress
+from essize.stage_checks import check_stages
 
 EXIT_CODES = ("Exit codes: 0 done; 1 failure (a solver or the network could not give a "
               "trustworthy result); 2 bad input (study, option or file).")
@@ -197,7 +197,7 @@ def _given(name: str | None, given: tuple[Path | None, ...]) -> bool:
 
 def os_error_message(exc: OSError) -> str:
     """``cannot OPERATION PATH: REASON`` for an OSError (the operation as the library
-    named it with :func:`essize.io.doing`, else read from the error)."""
+    named it with :func:`essize.outputs.doing`, else read from the error)."""
     path = exc.filename if exc.filename is not None else getattr(exc, "essize_path", None)
     op = getattr(exc, "essize_operation", None)
     if op is None:
@@ -254,8 +254,8 @@ def errors_to_exit(*given: Path | None) -> Iterator[None]:
 
 def _check_outputs(*outputs: tuple[str, Path | None, bool]) -> None:
     """Check every output location (option, path, is a folder) before anything is
-    computed (:func:`essize.io.check_output`): a bad one is a ConfigError, exit 2."""
-    from essize.io import check_output
+    computed (:func:`essize.outputs.check_output`): a bad one is a ConfigError, exit 2."""
+    from essize.outputs import check_output
 
     for option, path, folder in outputs:
         if path is not None:
@@ -328,7 +328,7 @@ def regen_cli(
 ) -> None:
     """Phase energies and regenerated share of one run (paper eq. 17-25, Table III)."""
     from essize.regen import regen
-    from essize.report import regen_table, write_series_csv
+    from essize.report.terminal import regen_table, write_series_csv
 
     with errors_to_exit(study, csv):
         _check_outputs(("--csv", csv, False))
@@ -355,7 +355,7 @@ def timetable_cli(
         show_default=False)] = None,
 ) -> None:
     """Runs, trips and fleet of a line: run times, energies, regeneration per station."""
-    from essize.report import timetable_tables, write_timetable_outputs
+    from essize.report.terminal import timetable_tables, write_timetable_outputs
     from essize.timetable import timetable
 
     with errors_to_exit(study, out_dir):
@@ -383,7 +383,7 @@ def profile_cli(
 ) -> None:
     """Network of the fleet and per-site profiles of surplus regenerated power."""
     from essize.profiles import profile
-    from essize.report import profile_tables, write_profile_outputs
+    from essize.report.terminal import profile_tables, write_profile_outputs
 
     with errors_to_exit(study, out_dir):
         _check_outputs(("--out", out_dir, True))
@@ -410,7 +410,7 @@ def size_cli(
         "and the optimal state of charge here.", show_default=False)] = None,
 ) -> None:
     """Size ESS and reversible substations: alternatives, costs, payback, verification."""
-    from essize.report import sizing_tables, write_sizing_outputs
+    from essize.report.terminal import sizing_tables, write_sizing_outputs
     from essize.sizing import size
 
     with errors_to_exit(study, out_dir):
@@ -441,7 +441,7 @@ def evaluate_cli(
     """Simulate a given plan in the network and value it: capital, annualised cost,
     recovered energy at the AC side, losses and curtailment, net benefit, NPV, payback."""
     from essize.plans import evaluate, load_plan
-    from essize.report import evaluation_table, write_evaluation
+    from essize.report.terminal import evaluation_table, write_evaluation
 
     with errors_to_exit(study, plan, out_dir):
         _check_outputs(("--out", out_dir, True))
@@ -478,8 +478,8 @@ def run_cli(
     """The whole pipeline: timetable, network, profiles, sizing and verification."""
     from essize.config import default_run_study_path
     from essize.pipeline import run_study
-    from essize.report import profile_tables, sizing_tables
-    from essize.runreport import summary, write_run
+    from essize.report.document import summary, write_run
+    from essize.report.terminal import profile_tables, sizing_tables
 
     with errors_to_exit(study, out_dir):
         _check_outputs(("--out", out_dir, True))
@@ -505,7 +505,7 @@ def run_cli(
 
 
 def _clean(obj):
-    from essize.runreport import _clean as clean
+    from essize.report.document import clean_json as clean
 
     return clean(obj)
 
@@ -527,7 +527,7 @@ def validate_cli(
     with errors_to_exit(study):
         try:
             s = _load(study, overrides)
-            preflight(s)
+            check_stages(s)
             if not as_json:
                 _warned(s)
         except ConfigError as exc:
@@ -576,8 +576,8 @@ def init_cli(
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing file.")] = False,
 ) -> None:
     """Write a commented template study (a small line, every block) to PATH."""
-    from essize.io import write_file_atomic
-    from essize.template import TEMPLATE
+    from essize.init_study import TEMPLATE
+    from essize.outputs import write_file_atomic
 
     with errors_to_exit(path):
         if path.exists() and not force:
@@ -742,7 +742,7 @@ def paper_cli(
     to see how the paper's conclusions move.
     """
     from essize.paper import reproduce, write_outputs
-    from essize.report import paper_tables
+    from essize.report.terminal import paper_tables
 
     with errors_to_exit(out_dir):
         _check_outputs(("--out", out_dir, True))

@@ -35,7 +35,7 @@ def compare(items: list[Path], overrides: list[str], solver: str = "CLARABEL",
     (``--set`` overrides apply to each), a folder of ``essize run --out`` is read.
     ``progress`` (:mod:`essize.progress`): each run's stages, named ``[k/n] label: ...``."""
     from essize.pipeline import key_results
-    from essize.runreport import read_summary
+    from essize.report.document import read_summary
 
     if len(items) < 2:
         raise ConfigError([Problem("STUDIES", [str(p) for p in items],
@@ -98,7 +98,7 @@ def write_compare(frame: pd.DataFrame, out_dir: str | Path) -> list[Path]:
     """compare.csv (values and deltas) and compare.png (headline figures, one bar per
     study), written atomically into ``out_dir`` (created if needed); other files there are
     kept (the folder is the user's: ``--out .`` must not replace it whole)."""
-    from essize.io import atomic_dir
+    from essize.outputs import atomic_dir
     from essize.plots import plot_compare
 
     out_dir = Path(out_dir)

@@ -19,7 +19,7 @@ import pandas as pd
 
 from essize import dynamics as dyn
 from essize.config import CONVENTIONS, Convention, Study, default_study_path, load_study, study_with
-from essize.io import atomic_dir
+from essize.outputs import atomic_dir
 from essize.regen import (
     J_PER_KWH,
     closed_form_sweep,

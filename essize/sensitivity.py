@@ -135,7 +135,7 @@ def _num(v: Any, key: str | None = None) -> str:
 def write_tornado(result: SensitivityResult, out_dir: str | Path) -> list[Path]:
     """sensitivity.csv and tornado.png (one panel per output, bars from low to high
     around the base), written atomically."""
-    from essize.io import atomic_dir, check_replaceable
+    from essize.outputs import atomic_dir, check_replaceable
     from essize.plots import plot_tornado
 
     out_dir = Path(out_dir)

@@ -33,7 +33,7 @@ import yaml
 
 from essize.config import Study, StudyLoader, parse_yaml_value, read_user_text, study_with
 from essize.errors import MISSING, ConfigError, Problem
-from essize.io import check_output, write_file_atomic
+from essize.outputs import check_output, write_file_atomic
 from essize.pipeline import key_results
 from essize.progress import Progress, ProgressLike, RichProgress, as_progress
 

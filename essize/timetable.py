@@ -34,7 +34,7 @@ import numpy as np
 import pandas as pd
 
 from essize.config import Line, Period, Study, Timetable
-from essize.config.budget import fleet_problems
+from essize.config.allocation import fleet_problems
 from essize.driving import Lane, Runs, drive
 from essize.errors import MISSING, ConfigError, Problem
 from essize.line import DOWN, UP, LineGeometry

@@ -49,7 +49,7 @@ def load_plain(text: str) -> Any:
 
 def bundled_studies() -> dict[str, str]:
     """Name -> YAML text of the bundled studies (configs/*.yaml) and of ``essize init``."""
-    from essize.template import TEMPLATE
+    from essize.init_study import TEMPLATE
 
     texts = {p.stem: p.read_text(encoding="utf-8")
              for p in sorted((ROOT / "configs").glob("*.yaml"))}

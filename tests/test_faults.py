@@ -15,8 +15,8 @@ from typer.testing import CliRunner
 
 import essize.sweep as sweep_module
 from essize.cli import app
-from essize.io import write_file_atomic
-from essize.template import TEMPLATE
+from essize.init_study import TEMPLATE
+from essize.outputs import write_file_atomic
 
 runner = CliRunner()
 
@@ -134,7 +134,7 @@ def test_d12_compare_with_a_corrupt_run_folder(tmp_path: Path, text: str, words:
 
 
 def test_d12_read_summary_of_a_good_folder(tmp_path: Path) -> None:
-    from essize.runreport import read_summary
+    from essize.report.document import read_summary
 
     folder = run_folder(tmp_path / "good", GOOD)
     assert read_summary(folder)["key_results"] == {"regenerated_mwh_per_year": 10.0,
@@ -278,13 +278,13 @@ def test_oserror_on_the_users_output_is_exit_2(tmp_path: Path,
                                                monkeypatch: pytest.MonkeyPatch) -> None:
     import errno
 
-    import essize.report
+    import essize.report.terminal
 
     def full(_frame: Any, path: Any, *_a: Any, **_k: Any) -> None:
         raise OSError(errno.ENOSPC, "No space left on device")
 
     csv = tmp_path / "s.csv"
-    monkeypatch.setattr(essize.report, "write_series_csv",
+    monkeypatch.setattr(essize.report.terminal, "write_series_csv",
                         lambda series, path: write_file_atomic(
                             path, lambda tmp: full(series, tmp), "--csv"))
     result = invoke("regen", "--csv", csv)
@@ -312,7 +312,7 @@ def test_oserror_elsewhere_is_exit_1(tmp_path: Path, monkeypatch: pytest.MonkeyP
 
 
 def test_safe_name_makes_one_component_of_any_text() -> None:
-    from essize.io import safe_name
+    from essize.outputs import safe_name
 
     assert safe_name("peak/off-peak") == "peak_off-peak"
     assert safe_name("..") == "_."
@@ -336,7 +336,7 @@ def _killed_writer(target: Path) -> None:
     import subprocess
     import sys
 
-    code = ("import sys, time\nfrom essize.io import atomic_dir\n"
+    code = ("import sys, time\nfrom essize.outputs import atomic_dir\n"
             f"with atomic_dir({str(target)!r}, replace=True) as tmp:\n"
             "    (tmp / 'report.md').write_text('half')\n"
             "    print('writing', flush=True)\n"
@@ -351,7 +351,7 @@ def _killed_writer(target: Path) -> None:
 
 
 def test_d10_temporary_folder_of_a_killed_run_is_removed(tmp_path: Path) -> None:
-    from essize.io import atomic_dir
+    from essize.outputs import atomic_dir
 
     out = tmp_path / "rep"
     _killed_writer(out)
@@ -368,7 +368,7 @@ def test_d10_temporary_folder_of_a_killed_run_is_removed(tmp_path: Path) -> None
 
 
 def test_d10_temporary_folder_of_a_live_writer_is_kept(tmp_path: Path) -> None:
-    from essize.io import atomic_dir, remove_stale
+    from essize.outputs import atomic_dir, remove_stale
 
     out = tmp_path / "rep"
     with atomic_dir(out, replace=True) as tmp:
@@ -379,7 +379,7 @@ def test_d10_temporary_folder_of_a_live_writer_is_kept(tmp_path: Path) -> None:
 
 
 def test_d10_old_report_in_a_read_only_folder_is_removed(tmp_path: Path) -> None:
-    from essize.io import atomic_dir
+    from essize.outputs import atomic_dir
 
     out = tmp_path / "rep"
     with atomic_dir(out, replace=True) as tmp:
@@ -396,7 +396,7 @@ def test_d9_two_writers_of_one_folder_both_finish(tmp_path: Path) -> None:
     serialises the renames), the last report stands whole, nothing is left aside."""
     import threading
 
-    from essize.io import atomic_dir
+    from essize.outputs import atomic_dir
 
     out = tmp_path / "rep"
     errors: list[BaseException] = []
@@ -459,7 +459,7 @@ def test_out_folder_with_other_files_is_not_replaced(tmp_path: Path, no_regen: l
 
 def test_check_replaceable_accepts_new_empty_and_earlier_reports(tmp_path: Path) -> None:
     from essize.errors import ConfigError
-    from essize.io import check_replaceable
+    from essize.outputs import check_replaceable
 
     assert check_replaceable(tmp_path / "new", "--out", "manifest.json") == tmp_path / "new"
     (tmp_path / "empty").mkdir()

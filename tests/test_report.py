@@ -1,5 +1,5 @@
 """The report a planner forwards: numbers and labels for people (essize.fmt), the decision
-paragraph first (essize.runreport.decision_text), report.html and report.md in their order,
+paragraph first (essize.report.decision_text), report.html and report.md in their order,
 no exponent notation, no noise, no NaN in any table, units in every header; on the small
 three-station study of tests/test_sizing.py (one ESS site, about 2 s a run)."""
 
@@ -149,7 +149,7 @@ def small_run():
 
 @pytest.fixture(scope="module")
 def small_report(small_run, tmp_path_factory) -> Path:
-    from essize.runreport import write_run
+    from essize.report.document import write_run
 
     out = tmp_path_factory.mktemp("report") / "r"
     write_run(small_run, out)
@@ -157,7 +157,7 @@ def small_report(small_run, tmp_path_factory) -> Path:
 
 
 def test_decision_states_the_plan_and_its_figures(small_run) -> None:
-    from essize.runreport import decision_text, devices_thresholds
+    from essize.report.decision import decision_text, devices_thresholds
 
     sz = small_run.sizing
     assert sz.best == "ess"
@@ -201,7 +201,7 @@ def test_decision_names_the_inverters_and_their_on_voltage() -> None:
     the site, its size and on-voltage; the plan table has the inverter's columns only."""
     from essize.config import validate_study
     from essize.pipeline import run_study
-    from essize.runreport import decision_text, devices_thresholds, plan_table
+    from essize.report.decision import decision_text, devices_thresholds, plan_table
 
     result = run_study(validate_study(_small(
         inverter_sites=["S2"], alternatives=["none", "ess", "reversible", "both"],
@@ -225,7 +225,7 @@ def test_decision_names_the_inverters_and_their_on_voltage() -> None:
 def test_decision_when_nothing_pays() -> None:
     from essize.config import validate_study
     from essize.pipeline import run_study
-    from essize.runreport import decision_text
+    from essize.report.decision import decision_text
 
     result = run_study(validate_study(_small(energy_price_eur_per_kwh=0.001,
                                              export_price_eur_per_kwh=0.001)))
@@ -242,7 +242,7 @@ def test_decision_when_nothing_pays() -> None:
 def test_decision_without_a_sizing_block() -> None:
     from essize.config import validate_study
     from essize.pipeline import run_study
-    from essize.runreport import decision_text
+    from essize.report.decision import decision_text
 
     d = _small()
     del d["sizing"]
@@ -299,7 +299,7 @@ def _headers_ok(heads: list[str]) -> list[str]:
 
 
 def test_report_html_leads_with_the_decision(small_run, small_report: Path) -> None:
-    from essize.runreport import decision_sentences
+    from essize.report.decision import decision_sentences
 
     html = (small_report / "report.html").read_text(encoding="utf-8")
     page = _Page()
@@ -333,7 +333,7 @@ def test_report_html_leads_with_the_decision(small_run, small_report: Path) -> N
 
 
 def test_report_md_order_and_tables(small_run, small_report: Path) -> None:
-    from essize.runreport import decision_text
+    from essize.report.decision import decision_text
 
     md = (small_report / "report.md").read_text(encoding="utf-8")
     heads = re.findall(r"^## (.+)$", md, flags=re.M)
@@ -367,7 +367,7 @@ def test_report_md_order_and_tables(small_run, small_report: Path) -> None:
 
 
 def test_detail_tables_show_only_sites_that_invest(small_run) -> None:
-    from essize.runreport import plan_table, sizes_table
+    from essize.report.decision import plan_table, sizes_table
 
     sz = small_run.sizing
     plan = plan_table(sz)
@@ -381,7 +381,7 @@ def test_detail_tables_show_only_sites_that_invest(small_run) -> None:
 def test_terminal_sizing_tables_have_units_and_no_exponents(small_run) -> None:
     from rich.console import Console
 
-    from essize.report import profile_tables, sizing_tables
+    from essize.report.terminal import profile_tables, sizing_tables
 
     console = Console(width=120, record=True, highlight=False)
     for t in [*profile_tables(small_run.profiles), *sizing_tables(small_run.sizing)]:

@@ -126,7 +126,7 @@ def test_example_rectifiers_stay_within_duty_class_vi(example: ProfileResult) ->
 
 def test_profile_json_and_csv_carry_the_ac_energies(example: ProfileResult, tmp_path
                                                     ) -> None:
-    from essize.report import write_profile_outputs
+    from essize.report.terminal import write_profile_outputs
 
     d = example.to_dict()
     for key in ("substations_ac_kwh", "substation_losses_kwh", "returned_ac_kwh",

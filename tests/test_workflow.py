@@ -14,7 +14,7 @@ import yaml
 from typer.testing import CliRunner
 
 from essize.cli import app
-from essize.template import TEMPLATE
+from essize.init_study import TEMPLATE
 from tests.helpers import assert_usage_error, line_of
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -117,7 +117,7 @@ def test_a_failing_run_leaves_the_earlier_report_intact(study_file: Path, report
     assert_usage_error(cli("run", study_file, "--out", report, "--set",
                            "train.mass_t=-1"), "train.mass_t")
     # a failure while the new report is being written (after some files exist)
-    import essize.runreport as rr
+    import essize.report.document as rr
 
     def broken(*_args, **_kw):
         raise RuntimeError("disk full (simulated)")
@@ -231,7 +231,7 @@ def test_sweep_cli_on_a_two_worker_dask_cluster_equals_in_process(study_file: Pa
 def test_report_shows_the_state_of_charge_of_a_chosen_ess(tmp_path: Path) -> None:
     from essize.config import validate_study
     from essize.pipeline import run_study
-    from essize.runreport import write_run
+    from essize.report.document import write_run
     from tests.test_sizing import small_line_data
 
     result = run_study(validate_study(small_line_data()))

@@ -18,7 +18,7 @@ One idea per module; every public name is importable from ``essize.config`` itse
   :mod:`~essize.config.scenarios`, :mod:`~essize.config.sizing`, :mod:`~essize.config.limits`,
   the whole :mod:`~essize.config.study`, and the shared :mod:`~essize.config.base` types;
 - :mod:`~essize.config.checks`: the consistency checks across keys;
-- :mod:`~essize.config.budget`: what a study will allocate, against its ``limits``;
+- :mod:`~essize.config.allocation`: what a study will allocate, against its ``limits``;
 - :mod:`~essize.config.reading`: YAML read safely, with line marks and the YAML limits;
 - :mod:`~essize.config.validation`: pydantic's errors as keyed problems;
 - :mod:`~essize.config.overrides`: ``--set``, :func:`study_with`, :func:`scenario_study`;

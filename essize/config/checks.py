@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import difflib
 
-from essize.config.budget import budget_problems
+from essize.config.allocation import budget_problems
 from essize.config.driving import Driving
 from essize.config.line import Line
 from essize.config.scenarios import Scenario
@@ -209,7 +209,7 @@ def supply_warnings(study: Study) -> list[str]:
 
 def check_study(study: Study) -> list[Problem]:
     """Every cross-key check of a validated study (PyPSA-style consistency checks), then
-    the allocation budget (:mod:`essize.config.budget`), then each scenario's study."""
+    the allocation budget (:mod:`essize.config.allocation`), then each scenario's study."""
     problems: list[Problem] = []
     if study.line is not None:
         problems += check_line(study.line)

@@ -1,7 +1,7 @@
 """The ``limits`` block: what a study may allocate, and how large a YAML file may be.
 
 Each limit is a count checked before anything of that size is allocated
-(:mod:`essize.config.budget` for the study's own figures, :mod:`essize.config.reading` for
+(:mod:`essize.config.allocation` for the study's own figures, :mod:`essize.config.reading` for
 the YAML ones); a study beyond one is refused with the key that drives it and the figure.
 The defaults let a study up to about ten times the bundled example metro's service day run
 within a few GB; raise one on purpose with ``--set limits.KEY=N`` (or in the file). The

@@ -6,7 +6,7 @@ with them after it (``python tests/data/regression/record.py``; exit 1 on any di
 Numbers are compared to ``rtol=1e-9`` (relative, with an absolute floor of 1e-9 for values
 that are zero in the record); strings, keys and list lengths exactly. Keys that change from
 run to run whatever the code (elapsed times, paths of temporary folders, versions) are
-named in ``VOLATILE`` and skipped.
+named in ``VOLATILE`` (and every key ending in ``time_s``) and skipped.
 
 Each case runs the installed ``essize`` command from the repository root, as a user would.
 """
@@ -96,7 +96,7 @@ def differences(a: object, b: object, where: str = "$") -> list[str]:
     if isinstance(a, dict) and isinstance(b, dict):
         out: list[str] = []
         for k in sorted(set(a) | set(b)):
-            if k in VOLATILE:
+            if k in VOLATILE or k.endswith("time_s"):
                 continue
             if k not in a or k not in b:
                 out.append(f"{where}.{k}: present in only one")

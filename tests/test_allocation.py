@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 import essize.timetable
 from essize.cli import app
 from essize.config import load_study, study_with, validate_study
-from essize.config.budget import budget_problems, count
+from essize.config.allocation import budget_problems, count
 from essize.config.limits import DEFAULT_LIMITS, Limits
 from essize.errors import ConfigError
 from tests.helpers import PAPER, assert_usage_error, write

@@ -13,8 +13,9 @@ from rich.table import Table
 from rich.text import Text
 
 from essize import fmt
-from essize.io import safe_name, write_file_atomic
+from essize.outputs import safe_name, write_file_atomic
 from essize.regen import PHASES, RegenResult
+from essize.report.decision import INVEST_MIN, verification_table
 
 if TYPE_CHECKING:
     from essize.network import NetworkRun
@@ -204,7 +205,7 @@ def timetable_tables(result: TimetableResult, period: str) -> list[Table]:
 def write_timetable_outputs(result: TimetableResult, out_dir: str | Path) -> list[Path]:
     """Fleet time series (CSV, one per fleet), the tables (CSV) and a speed/power plot of
     the first period's up trip; written atomically into ``out_dir``."""
-    from essize.io import atomic_dir
+    from essize.outputs import atomic_dir
     from essize.plots import plot_trip
 
     out_dir = Path(out_dir)
@@ -321,7 +322,7 @@ def write_profile_outputs(result: ProfileResult, out_dir: str | Path) -> list[Pa
     summaries, both energy balances per average day and per scenario (energy_balance.csv:
     scenario "all" or its name, term, kwh_per_day), the network time series of every run,
     and plots; written atomically."""
-    from essize.io import atomic_dir
+    from essize.outputs import atomic_dir
     from essize.plots import plot_network
 
     out_dir = Path(out_dir)
@@ -386,8 +387,6 @@ def rich_table(table: fmt.Table) -> Table:
 def sizing_tables(result: SizingResult) -> list[Table]:
     """Per alternative: totals; per alternative and site with an investment: sizes,
     recovered energy, costs; the verification in the network."""
-    from essize.runreport import INVEST_MIN, verification_table
-
     alts = Table(title=f"Alternatives (best: {result.best}; burnt without devices "
                  f"{fmt.number(result.burnt_mwh_per_year, 'burnt_mwh_per_year')} MWh/yr)",
                  title_justify="left")
@@ -446,7 +445,7 @@ def write_sizing_outputs(result: SizingResult, out_dir: str | Path) -> list[Path
     ``essize evaluate``); written atomically."""
     import json
 
-    from essize.io import atomic_dir
+    from essize.outputs import atomic_dir
     from essize.plans import plan_of, plan_yaml
 
     out_dir = Path(out_dir)
@@ -504,7 +503,7 @@ def write_evaluation(ev: PlanEvaluation, out_dir: str | Path) -> list[Path]:
     """evaluation.json, evaluation.csv (one row) and plan.yaml; written atomically."""
     import json
 
-    from essize.io import atomic_dir
+    from essize.outputs import atomic_dir
     from essize.plans import plan_yaml
 
     out_dir = Path(out_dir)

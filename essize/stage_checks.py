@@ -9,7 +9,7 @@ bad-input errors the commands would otherwise find only once they run.
   and with a line as well, the run's end on the line (:func:`essize.timetable.run_fleet`).
 
 Each stage is bounded by the allocation budget the study passed
-(:mod:`essize.config.budget`), so preflight takes well under a second on the bundled
+(:mod:`essize.config.allocation`), so these checks take well under a second on the bundled
 studies. Whatever it accepts, those stages accept when a command runs them.
 """
 
@@ -19,7 +19,7 @@ from essize.config import Study
 from essize.errors import MISSING, ConfigError, ModelError, Problem
 
 
-def preflight(study: Study) -> None:
+def check_stages(study: Study) -> None:
     """Raise :class:`ConfigError` (every problem, keyed) for what the commands would refuse
     as bad input in the study's cheap stages (a run whose figures overflow is one problem
     at ``run``)."""

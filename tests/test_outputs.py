@@ -1,4 +1,4 @@
-"""essize.io: outputs written aside and moved into place, with the modes the umask gives
+"""essize.outputs: outputs written aside and moved into place, with the modes the umask gives
 (tempfile makes 0600 files and 0700 folders whatever the umask)."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from essize.io import atomic_dir, current_umask, write_file_atomic
+from essize.outputs import atomic_dir, current_umask, write_file_atomic
 
 
 @pytest.fixture
