@@ -31,12 +31,11 @@ from essize.config import (
     Study,
     default_study_path,
     load_study,
-    supply_warnings,
 )
 from essize.errors import MISSING, ConfigError, EssizeError, ModelError, Problem, SolverError
 from essize.outputs import check_replaceable
 from essize.progress import NO_PROGRESS, Progress, RichProgress
-from essize.stage_checks import check_stages
+from essize.stage_checks import check_stages, supply_warnings
 
 EXIT_CODES = ("Exit codes: 0 done; 1 failure (a solver or the network could not give a "
               "trustworthy result); 2 bad input (study, option or file).")

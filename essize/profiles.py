@@ -38,7 +38,7 @@ import numpy as np
 import pandas as pd
 
 from essize import cache
-from essize.config import Study, scenario_study, supply_warnings
+from essize.config import Study, scenario_study
 from essize.network import (
     BALANCE_KEYS,
     NetworkModel,
@@ -47,6 +47,7 @@ from essize.network import (
     simulate_fleet,
 )
 from essize.progress import ProgressLike, as_progress
+from essize.stage_checks import supply_warnings
 from essize.timetable import Fleet, TimetableResult, run_fleet, timetable
 from essize.workers import RUN_POOL_MIN_WORK, map_runs
 

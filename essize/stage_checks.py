@@ -35,3 +35,31 @@ def check_stages(study: Study) -> None:
             raise ConfigError([Problem("run", MISSING, str(exc))]) from None
         if study.line is not None:
             run_fleet(study)
+
+
+def supply_warnings(study: Study) -> list[str]:
+    """What a valid supply implies that an engineer should know, one message each (the
+    CLI prints them on stderr; ``--json`` outputs carry them): a regeneration limit
+    below a substation's no-load voltage means that no train can return energy into the
+    line near that substation, and its chopper burns all it regenerates there."""
+    sup = study.supply
+    if sup is None or sup.regen_max_voltage_v is None:
+        return []
+    from essize.network import substation_source  # on use: the network loads its kernel
+
+    above = []
+    for k, sub in enumerate(sup.substations):
+        if not sub.has_source or not sub.in_service:
+            continue
+        u0 = substation_source(sub)[0]
+        if u0 > sup.regen_max_voltage_v:
+            key = ("no_load_voltage_v" if sub.no_load_voltage_v is not None
+                   else "rectifier_rating" if sub.rectifier_rating is not None
+                   else "rectifier")
+            above.append(f"supply.substations.{k} ({sub.name}: {u0:.1f} V from {key})")
+    if not above:
+        return []
+    return [f"supply.regen_max_voltage_v = {sup.regen_max_voltage_v:g} V is below the "
+            f"no-load voltage of {', '.join(above)}: a train cannot return energy into the "
+            f"line there; its braking resistor burns all it regenerates unless other trains "
+            f"take it at a line voltage of at most {sup.regen_max_voltage_v:g} V"]

@@ -16,7 +16,7 @@ from typer.testing import CliRunner
 
 from essize import effort
 from essize.cli import app
-from essize.config import Study, load_study, study_with, validate_study
+from essize.config import Study, effort_tables, load_study, study_with, validate_study
 from essize.driving import Lane, Runs, drive
 from essize.errors import ConfigError, ModelError
 from essize.line import DOWN, UP, LineGeometry
@@ -70,8 +70,8 @@ HILLY = two_station_line(2.0, gradients=[
 
 def test_table_interpolates_linearly_in_si() -> None:
     table = effort.EffortTable.from_points(
-        [effort.EffortPoint(speed_kmh=0, force_kn=300), effort.EffortPoint(speed_kmh=36,
-                                                                            force_kn=100)])
+        [effort_tables.EffortPoint(speed_kmh=0, force_kn=300),
+         effort_tables.EffortPoint(speed_kmh=36, force_kn=100)])
     # 36 km/h = 10 m/s; halfway 5 m/s: 200 kN; beyond the covered table: the last force
     np.testing.assert_allclose(table.force([0.0, 5.0, 10.0, 20.0]),
                                [300e3, 200e3, 100e3, 100e3], rtol=RTOL_EXACT)
@@ -81,8 +81,8 @@ def test_table_interpolates_linearly_in_si() -> None:
                                                    ("zero", 0.0)])
 def test_rule_beyond_the_last_point(beyond: str, expected: float) -> None:
     table = effort.EffortTable.from_points(
-        [effort.EffortPoint(speed_kmh=0, force_kn=300),
-         effort.EffortPoint(speed_kmh=36, force_kn=100, beyond=beyond)])
+        [effort_tables.EffortPoint(speed_kmh=0, force_kn=300),
+         effort_tables.EffortPoint(speed_kmh=36, force_kn=100, beyond=beyond)])
     # at 25 m/s: constant power of the last point F_n v_n / v = 100 kN x 10 / 25 = 40 kN
     assert table.force(25.0) == pytest.approx(expected, rel=RTOL_EXACT, abs=0)
     assert table.force(10.0) == pytest.approx(100e3, rel=RTOL_EXACT)
@@ -385,10 +385,10 @@ def test_table_set_by_a_change_replaces_the_envelope_not_the_other_way() -> None
                                "train.max_traction_power_kw": 1800.0})
     assert back.train == base.train
     assert study_with(base, {"train.tractive_effort_curve": None}).train == base.train
-    merged = effort.drop_replaced({"tractive_effort_curve": GOOD, "max_traction_force_kn": 1,
+    merged = effort_tables.drop_replaced({"tractive_effort_curve": GOOD, "max_traction_force_kn": 1,
                                    "max_traction_power_kw": 2}, ["tractive_effort_curve"])
     assert set(merged) == {"tractive_effort_curve"}
-    kept = effort.drop_replaced({"tractive_effort_curve": GOOD, "max_traction_force_kn": 1},
+    kept = effort_tables.drop_replaced({"tractive_effort_curve": GOOD, "max_traction_force_kn": 1},
                                 ["max_traction_force_kn"])
     assert set(kept) == {"tractive_effort_curve", "max_traction_force_kn"}
 

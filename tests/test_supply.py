@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 from essize.cli import app
-from essize.config import load_study, study_with, supply_warnings, validate_study
+from essize.config import load_study, study_with, validate_study
 from essize.errors import ConfigError
 from essize.network import (
     KINK_V,
@@ -33,6 +33,7 @@ from essize.network import (
     solve,
 )
 from essize.profiles import ProfileResult, profile
+from essize.stage_checks import supply_warnings
 from essize.timetable import run_fleet
 from tests.helpers import PAPER, assert_usage_error, write
 from tests.helpers_line import EXAMPLE, problem_at

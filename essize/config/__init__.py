@@ -47,7 +47,6 @@ from essize.config.checks import (
     check_study,
     check_supply,
     check_timetable,
-    supply_warnings,
 )
 from essize.config.driving import Driving, InterstationDriving
 from essize.config.line import Curve, GradientSegment, Line, SpeedLimit, Station
@@ -180,7 +179,6 @@ __all__ = [
     "scenario_study",
     "set_path",
     "study_with",
-    "supply_warnings",
     "technology_presets",
     "train_presets",
     "validate_study",

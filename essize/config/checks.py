@@ -179,34 +179,6 @@ def check_supply(supply: Supply, line: Line | None) -> list[Problem]:
     return problems
 
 
-def supply_warnings(study: Study) -> list[str]:
-    """What a valid supply implies that an engineer should know, one message each (the
-    CLI prints them on stderr; ``--json`` outputs carry them): a regeneration limit
-    below a substation's no-load voltage means that no train can return energy into the
-    line near that substation, and its chopper burns all it regenerates there."""
-    sup = study.supply
-    if sup is None or sup.regen_max_voltage_v is None:
-        return []
-    from essize.network import substation_source  # the derived U_d0 of every route
-
-    above = []
-    for k, sub in enumerate(sup.substations):
-        if not sub.has_source or not sub.in_service:
-            continue
-        u0 = substation_source(sub)[0]
-        if u0 > sup.regen_max_voltage_v:
-            key = ("no_load_voltage_v" if sub.no_load_voltage_v is not None
-                   else "rectifier_rating" if sub.rectifier_rating is not None
-                   else "rectifier")
-            above.append(f"supply.substations.{k} ({sub.name}: {u0:.1f} V from {key})")
-    if not above:
-        return []
-    return [f"supply.regen_max_voltage_v = {sup.regen_max_voltage_v:g} V is below the "
-            f"no-load voltage of {', '.join(above)}: a train cannot return energy into the "
-            f"line there; its braking resistor burns all it regenerates unless other trains "
-            f"take it at a line voltage of at most {sup.regen_max_voltage_v:g} V"]
-
-
 def check_study(study: Study) -> list[Problem]:
     """Every cross-key check of a validated study (PyPSA-style consistency checks), then
     the allocation budget (:mod:`essize.config.allocation`), then each scenario's study."""

@@ -12,13 +12,13 @@ from pydantic import ValidationError
 
 from essize.config.base import ALTERNATIVE_KEYS
 from essize.config.checks import check_study
+from essize.config.effort_tables import REPLACES
 from essize.config.limits import YAML_LIMIT_KEYS
 from essize.config.presets import resolve_presets
 from essize.config.reading import ASCII_INDEX, current_limit, parse_yaml_value, shown
 from essize.config.scenarios import Scenario
 from essize.config.study import Study
 from essize.config.validation import problems_from_validation
-from essize.effort import REPLACES
 from essize.errors import MISSING, ConfigError, Problem
 
 
@@ -68,9 +68,9 @@ def set_path(data: dict, path: tuple[str, ...], value: Any,
     numeric part indexes into a list (``timetable.periods.1.headway_s``).
 
     A key that has an alternative spelling in other units (``ALTERNATIVE_KEYS``) replaces
-    it, and an effort table its envelope keys (``essize.effort.REPLACES``). NumPy scalars
-    are stored as plain Python numbers. Returns a Problem (and changes nothing) if the path
-    runs through a value that is not a mapping.
+    it, and an effort table its envelope keys (``essize.config.effort_tables.REPLACES``).
+    NumPy scalars are stored as plain Python numbers. Returns a Problem (and changes
+    nothing) if the path runs through a value that is not a mapping.
     """
     node: Any = data
     for i, part in enumerate(path[:-1]):

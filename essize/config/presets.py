@@ -6,8 +6,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from essize.config.base import ALTERNATIVE_KEYS
+from essize.config.effort_tables import drop_replaced
 from essize.config.reading import read_yaml
-from essize.effort import drop_replaced
 from essize.errors import ConfigError, Problem
 
 

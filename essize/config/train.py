@@ -9,7 +9,7 @@ from typing import Annotated
 from pydantic import Field, model_validator
 
 from essize.config.base import Convention, Efficiency, NonNegative, Positive, StrictModel, limit_si
-from essize.effort import BrakeEffortCurve, TractiveEffortCurve, check_train
+from essize.config.effort_tables import BrakeEffortCurve, TractiveEffortCurve, check_train
 
 
 class Train(StrictModel):
@@ -21,8 +21,8 @@ class Train(StrictModel):
     (``davis_a_n`` + ``davis_b_n_per_mps`` v + ``davis_c_n_per_mps2`` v^2), not both.
     Traction and electric-brake envelopes: a force limit up to a base speed, then a power
     limit (base speed = power / force), or effort tables F(v) as data sheets give them
-    (``tractive_effort_curve``, ``electric_brake_effort_curve``: essize.effort). Keys carry
-    their units; SI values are properties.
+    (``tractive_effort_curve``, ``electric_brake_effort_curve``:
+    essize.config.effort_tables). Keys carry their units; SI values are properties.
     """
 
     cars: Annotated[int, Field(ge=1)] = Field(description="number of cars n_c [-] (eq. 3)")
