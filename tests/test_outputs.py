@@ -96,3 +96,99 @@ def test_failed_write_leaves_no_file_and_the_old_one(tmp_path: Path, umask) -> N
         write_file_atomic(path, fail)
     assert path.read_text(encoding="utf-8") == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["results.csv"]
+
+
+# --------------------------------------------------------------------------------------
+# leftovers of killed writers are removed (by their lock, not their age); writers
+# of one folder do not race on the rename
+
+
+def _killed_writer(target: Path) -> None:
+    """A child process that starts writing ``target`` (a folder, replace=True) and is
+    killed with SIGKILL in the middle (its temporary folder left behind)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    code = ("import sys, time\nfrom essize.outputs import atomic_dir\n"
+            f"with atomic_dir({str(target)!r}, replace=True) as tmp:\n"
+            "    (tmp / 'report.md').write_text('half')\n"
+            "    print('writing', flush=True)\n"
+            "    time.sleep(60)\n")
+    child = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
+                             cwd=Path(__file__).resolve().parents[1])
+    assert child.stdout is not None
+    assert child.stdout.readline().strip() == "writing"
+    os.kill(child.pid, signal.SIGKILL)
+    child.wait()
+    child.stdout.close()
+
+
+def test_temporary_folder_of_a_killed_writer_is_removed_by_the_next_write(tmp_path: Path) -> None:
+    from essize.outputs import atomic_dir
+
+    out = tmp_path / "rep"
+    _killed_writer(out)
+    left = [p.name for p in tmp_path.iterdir()]
+    assert len(left) == 1
+    assert left[0].startswith(".rep.")
+    assert left[0].endswith(".tmp")
+    (tmp_path / ".rep.old-999999").mkdir()               # a swap that did not finish
+    (tmp_path / ".rep.old-999999" / "report.md").write_text("old", encoding="utf-8")
+    with atomic_dir(out, replace=True) as tmp:
+        (tmp / "report.md").write_text("new", encoding="utf-8")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
+    assert (out / "report.md").read_text(encoding="utf-8") == "new"
+
+
+def test_temporary_folder_of_a_live_writer_is_kept(tmp_path: Path) -> None:
+    from essize.outputs import atomic_dir, remove_stale
+
+    out = tmp_path / "rep"
+    with atomic_dir(out, replace=True) as tmp:
+        (tmp / "report.md").write_text("new", encoding="utf-8")
+        assert remove_stale(out) == []                   # its writer is alive: this one
+        assert tmp.is_dir()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
+
+
+def test_old_report_in_a_read_only_folder_is_replaced(tmp_path: Path) -> None:
+    from essize.outputs import atomic_dir
+
+    out = tmp_path / "rep"
+    with atomic_dir(out, replace=True) as tmp:
+        (tmp / "report.md").write_text("old", encoding="utf-8")
+    out.chmod(0o555)
+    with atomic_dir(out, replace=True) as tmp:
+        (tmp / "report.md").write_text("new", encoding="utf-8")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
+    assert (out / "report.md").read_text(encoding="utf-8") == "new"
+
+
+def test_concurrent_writers_of_one_folder_all_finish(tmp_path: Path) -> None:
+    """Many threads swapping reports into one folder: every swap succeeds (the folder lock
+    serialises the renames), the last report stands whole, nothing is left aside."""
+    import threading
+
+    from essize.outputs import atomic_dir
+
+    out = tmp_path / "rep"
+    errors: list[BaseException] = []
+
+    def write(k: int) -> None:
+        try:
+            for _ in range(10):
+                with atomic_dir(out, replace=True) as tmp:
+                    (tmp / "report.md").write_text(f"report {k}", encoding="utf-8")
+        except BaseException as exc:   # collected for the assert
+            errors.append(exc)
+
+    threads = [threading.Thread(target=write, args=(k,)) for k in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == []
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
+    assert (out / "report.md").read_text(encoding="utf-8") in {f"report {k}" for k in range(4)}

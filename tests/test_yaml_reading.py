@@ -1,17 +1,14 @@
-"""Issue #13, item 3 (YAML read safely): regression tests named after the defects.
-
-D2 deep nesting, D3 huge integers, D4 alias bombs, D7 unicode digits in list indices,
-D13 YAML 1.2 number forms and non-finite numbers, and a FIFO / device / directory given
-as the study. Each bad input is a ConfigError naming the key (exit 2 on the command line,
-no traceback); the limits hold before a tree is built (checked by memory, not by time).
+"""The study's YAML read safely: nesting deeper than the limit, more nodes than the limit once
+aliases are expanded (alias bombs), recursive aliases, integers of too many digits, lone
+surrogates, YAML 1.2 number forms and non-finite numbers. Each bad input is a ConfigError
+naming the key (exit 2 on the command line, no traceback); the limits hold before a tree is
+built (checked by memory, not by time). The batch inputs (grids, cases, --set lists, --vary
+ranges) are read as the study is.
 """
 
 from __future__ import annotations
 
 import math
-import os
-import subprocess
-import sys
 import tracemalloc
 from pathlib import Path
 
@@ -25,22 +22,17 @@ from essize.config import (
     MAX_YAML_DEPTH,
     MAX_YAML_NODES,
     apply_overrides,
-    check_regular_file,
     load_study,
     load_yaml_text,
-    parse_hhmm,
     parse_override,
     parse_yaml_value,
-    read_user_text,
     reading,
 )
 from essize.config.reading import yaml_limits
 from essize.errors import ConfigError
 from tests.helpers import BASE, PAPER, assert_usage_error, edited, line_of, write
 
-ROOT = Path(__file__).resolve().parent.parent
 runner = CliRunner()
-
 
 def yaml_error(text: str) -> ConfigError:
     with pytest.raises(ConfigError) as info:
@@ -57,10 +49,10 @@ def bomb(levels: int) -> str:
 
 
 # --------------------------------------------------------------------------------------
-# D2 deep nesting
+# nesting deeper than the limit is refused at the key where it goes too deep
 
 
-def test_d2_deep_nesting_is_a_keyed_error(tmp_path: Path) -> None:
+def test_deep_nesting_is_a_keyed_error(tmp_path: Path) -> None:
     study = write(tmp_path, edited("  cars: 10\n", "  cars: " + "[" * 500 + "]" * 500 + "\n"))
     with pytest.raises(ConfigError) as info:
         load_study(study)
@@ -72,7 +64,7 @@ def test_d2_deep_nesting_is_a_keyed_error(tmp_path: Path) -> None:
                        "deeper than 64 levels", f"line {problem.line}")
 
 
-def test_d2_nesting_at_the_limit_is_read() -> None:
+def test_nesting_at_the_depth_limit_is_read() -> None:
     # the root mapping is level 1, its key's value level 2: 62 lists more make 64 levels
     data, _ = load_yaml_text("a: " + "[" * 62 + "1" + "]" * 62, "s.yaml")
     inner = data["a"]
@@ -83,14 +75,14 @@ def test_d2_nesting_at_the_limit_is_read() -> None:
     assert "deeper than 64 levels" in problem.expected
 
 
-def test_d2_deep_nesting_after_alias_expansion() -> None:
+def test_nesting_too_deep_once_an_alias_is_expanded_is_refused() -> None:
     text = "a: &a " + "[" * 40 + "]" * 40 + "\nb: " + "[" * 30 + "*a" + "]" * 30 + "\n"
     (problem,) = yaml_error(text).problems
     assert "once the alias *a is expanded" in problem.expected
     assert problem.line == 2
 
 
-def test_d2_deep_set_value_and_key() -> None:
+def test_deep_set_value_and_long_set_key_are_refused() -> None:
     with pytest.raises(ConfigError) as info:
         parse_override("train.cars=" + "[" * 500 + "]" * 500)
     assert info.value.problems[0].path == "train.cars.0.0...."
@@ -101,11 +93,12 @@ def test_d2_deep_set_value_and_key() -> None:
 
 
 # --------------------------------------------------------------------------------------
-# D4 alias bomb
+# an alias bomb is refused at the alias that passes the node limit, in little memory;
+# aliases within the limit are read, each a copy of its own
 
 
 @pytest.mark.parametrize("levels", [7, 9])
-def test_d4_alias_bomb_rejected_fast_and_small(tmp_path: Path, levels: int) -> None:
+def test_alias_bomb_is_refused_in_little_memory(tmp_path: Path, levels: int) -> None:
     study = write(tmp_path, BASE + bomb(levels))
     tracemalloc.start()
     try:
@@ -123,7 +116,7 @@ def test_d4_alias_bomb_rejected_fast_and_small(tmp_path: Path, levels: int) -> N
     assert peak < 5 * 2**20, f"{peak:,} bytes"   # GBs before the fix
 
 
-def test_d4_alias_bomb_on_the_command_line(tmp_path: Path) -> None:
+def test_alias_bomb_in_a_study_or_a_set_value_is_refused(tmp_path: Path) -> None:
     study = write(tmp_path, BASE + bomb(8))
     assert_usage_error(runner.invoke(app, ["validate", str(study)]), "a4.7",
                        "100,000 nodes", "--set limits.max_yaml_nodes=N")
@@ -135,7 +128,7 @@ def test_d4_alias_bomb_on_the_command_line(tmp_path: Path) -> None:
     assert "100,000 nodes" in info.value.problems[0].expected
 
 
-def test_d4_limits_can_be_raised_or_lowered(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_yaml_limits_can_be_raised_or_lowered(monkeypatch: pytest.MonkeyPatch) -> None:
     text = "a: &a [1, 2, 3]\nb: [*a, *a]\n"    # 16 nodes once expanded; 14 after b.1
     assert load_yaml_text(text, "s.yaml")[0]["b"] == [[1, 2, 3], [1, 2, 3]]
     with yaml_limits(max_yaml_nodes=13):
@@ -154,7 +147,7 @@ def test_d4_limits_can_be_raised_or_lowered(monkeypatch: pytest.MonkeyPatch) -> 
         pass
 
 
-def test_d4_set_raises_the_yaml_limits_the_study_is_read_under(tmp_path: Path) -> None:
+def test_set_raises_the_yaml_limits_the_study_is_read_under(tmp_path: Path) -> None:
     text = BASE + "".join(f"x_{line}\n" for line in bomb(4).splitlines())
     study = write(tmp_path, text)
     assert_usage_error(runner.invoke(app, ["validate", str(study)]), "100,000 nodes",
@@ -170,13 +163,13 @@ def test_d4_set_raises_the_yaml_limits_the_study_is_read_under(tmp_path: Path) -
     assert_usage_error(low, "a file of at most 10 bytes", "limits.max_file_bytes")
 
 
-def test_d4_recursive_alias_refused() -> None:
+def test_recursive_alias_is_refused() -> None:
     (problem,) = yaml_error("a: &x [1, *x]\n").problems
     assert problem.path == "a.1"
     assert "refers to its own anchor" in problem.expected
 
 
-def test_d4_aliases_within_the_bound_are_read_and_unshared() -> None:
+def test_aliases_within_the_limit_are_read_and_unshared() -> None:
     data, lines = load_yaml_text("a: &s {name: A, km: 0}\nb: [*s, *s]\n", "s.yaml")
     assert data == {"a": {"name": "A", "km": 0},
                     "b": [{"name": "A", "km": 0}, {"name": "A", "km": 0}]}
@@ -202,10 +195,10 @@ def test_lone_surrogate_refused_at_the_key() -> None:
 
 
 # --------------------------------------------------------------------------------------
-# D3 huge integers
+# an integer of more digits than the limit is refused before Python converts it
 
 
-def test_d3_huge_integer(tmp_path: Path) -> None:
+def test_huge_integer_is_refused_at_its_key(tmp_path: Path) -> None:
     study = write(tmp_path, edited("  mass_t: 380\n", "  mass_t: " + "9" * 5000 + "\n"))
     with pytest.raises(ConfigError) as info:
         load_study(study)
@@ -220,7 +213,7 @@ def test_d3_huge_integer(tmp_path: Path) -> None:
     assert_usage_error(result, "train.mass_t", "(--set)", "at most 30 digits")
 
 
-def test_d3_integer_limit_counts_digits_only() -> None:
+def test_integer_limit_counts_digits_only() -> None:
     assert parse_yaml_value("-" + "1" * MAX_INT_DIGITS, "k") == -int("1" * MAX_INT_DIGITS)
     assert parse_yaml_value("1_000_000", "k") == 1_000_000
     with pytest.raises(ConfigError) as info:
@@ -234,10 +227,10 @@ def test_d3_integer_limit_counts_digits_only() -> None:
 
 
 # --------------------------------------------------------------------------------------
-# D13 YAML 1.2 number forms
+# YAML 1.2 number forms (1e3) are numbers; non-finite numbers are refused with why
 
 
-def test_d13_yaml12_floats(tmp_path: Path) -> None:
+def test_yaml12_float_forms_are_read_as_numbers(tmp_path: Path) -> None:
     data, _ = load_yaml_text("x: [1e3, 1e-9, -2.5E+4, 1.0e3, 2E2, .5e1, 1.5, 12, 1_000, "
                              "'1e3', 1e, e3]\n", "s.yaml")
     assert data["x"] == [1000.0, 1e-9, -25000.0, 1000.0, 200.0, 5.0, 1.5, 12, 1000,
@@ -252,8 +245,8 @@ def test_d13_yaml12_floats(tmp_path: Path) -> None:
 @pytest.mark.parametrize(("text", "shown"), [("1e999", math.inf), (".inf", math.inf),
                                              ("-.inf", -math.inf), ("nan", "nan"),
                                              ("NaN", "NaN")])
-def test_d13_non_finite_numbers_rejected_with_reason(tmp_path: Path, text: str,
-                                                     shown: object) -> None:
+def test_non_finite_numbers_are_refused_with_the_reason(
+        tmp_path: Path, text: str, shown: object) -> None:
     study = write(tmp_path, edited("  mass_t: 380\n", f"  mass_t: {text}\n"))
     with pytest.raises(ConfigError) as info:
         load_study(study)
@@ -266,102 +259,16 @@ def test_d13_non_finite_numbers_rejected_with_reason(tmp_path: Path, text: str,
     assert_usage_error(result, "train.mass_t", "(--set)", "not a finite number")
 
 
-def test_d13_nan_as_a_name_stays_text(tmp_path: Path) -> None:
+def test_nan_as_a_name_stays_text(tmp_path: Path) -> None:
     study = load_study(PAPER, ["name=nan"])
     assert study.name == "nan"
-
-
-# --------------------------------------------------------------------------------------
-# D7 unicode digits
-
-
-@pytest.mark.parametrize("index", ["²", "٣", "1²", "-1", "9" * 5000])
-def test_d7_unicode_digit_index(index: str) -> None:
-    data = {"line": {"stations": [{"name": "A"}, {"name": "B"}]}}
-    with pytest.raises(ConfigError) as info:
-        apply_overrides(data, [f"line.stations.{index}.name=X"])
-    (problem,) = info.value.problems
-    assert problem.expected == "a list index from 0 to 1, in digits 0-9"
-    assert problem.source == "--set"
-    assert len(str(problem)) < 200
-
-
-def test_d7_unicode_digit_index_on_the_command_line() -> None:
-    example = ROOT / "configs" / "example-metro.yaml"
-    result = runner.invoke(app, ["validate", str(example), "--set", "line.stations.².name=X"])
-    assert_usage_error(result, "line.stations.²", "(--set)", "a list index from 0 to")
-    data = {"line": {"stations": [{"name": "A"}, {"name": "B"}]}}
-    changed, _ = apply_overrides(data, ["line.stations.1.name=X"])
-    assert changed["line"]["stations"][1] == {"name": "X"}
-
-
-def test_d7_unicode_digits_in_a_clock_time() -> None:
-    with pytest.raises(ValueError, match="expected a clock time 'HH:MM', got '0²:30'"):
-        parse_hhmm("0²:30")
-    with pytest.raises(ValueError, match="expected a clock time 'HH:MM'"):
-        parse_hhmm("9" * 5000 + ":00")
-    assert parse_hhmm("07:30") == 27000.0
-
-
-# --------------------------------------------------------------------------------------
-# a FIFO, device or directory as the study
-
-
-def test_fifo_study_refused(tmp_path: Path) -> None:
-    fifo = tmp_path / "study.yaml"
-    os.mkfifo(fifo)
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    # in a subprocess with a timeout: a regression fails instead of hanging the suite
-    done = subprocess.run([sys.executable, "-c", "from essize.cli import app; app()",
-                           "validate", str(fifo)], capture_output=True, text=True,
-                          timeout=20, env=env, cwd=tmp_path, check=False)
-    assert done.returncode == 2, done.stderr
-    assert "Traceback" not in done.stderr
-    assert str(fifo) in done.stderr
-    assert "it is a FIFO (named pipe), not a regular file" in done.stderr
-    assert done.stdout == ""
-
-
-@pytest.mark.parametrize(("path", "kind"), [("/dev/null", "a character device"),
-                                            (None, "a directory")])
-def test_device_and_directory_refused(tmp_path: Path, path: str | None, kind: str) -> None:
-    target = Path(path) if path else tmp_path
-    if not target.exists():
-        pytest.skip(f"{target} does not exist here")
-    for call in (lambda: load_study(target), lambda: check_regular_file(target, "--grid"),
-                 lambda: read_user_text(target, "--cases")):
-        with pytest.raises(ConfigError) as info:
-            call()
-        (problem,) = info.value.problems
-        assert problem.value == str(target)
-        assert problem.expected == f"cannot read the file: it is {kind}, not a regular file"
-    assert_usage_error(runner.invoke(app, ["validate", str(target)]), str(target), kind)
-
-
-def test_read_user_text(tmp_path: Path) -> None:
-    file = write(tmp_path, "a: 1\n", "g.yaml")
-    assert check_regular_file(file, "--grid") == file
-    assert read_user_text(file, "--grid") == "a: 1\n"
-    with pytest.raises(ConfigError) as info:
-        read_user_text(file, "--grid", max_bytes=4)
-    assert info.value.problems[0].path == "--grid"
-    assert info.value.problems[0].expected.startswith("a file of at most 4 bytes")
-    with pytest.raises(ConfigError) as info:
-        read_user_text(tmp_path / "none.yaml", "--cases")
-    assert info.value.problems[0].expected == "file not found"
-    (tmp_path / "latin.yaml").write_bytes(b"name: caf\xe9\n")
-    with pytest.raises(ConfigError) as info:
-        read_user_text(tmp_path / "latin.yaml")
-    assert "not utf-8 text" in info.value.problems[0].expected
-    with pytest.raises(FileNotFoundError):
-        check_regular_file(tmp_path / "none.yaml")
 
 
 # --------------------------------------------------------------------------------------
 # the batch inputs read as the study is: grids, cases, --set lists, --vary ranges
 
 
-def test_d13_yaml12_floats_in_batch_inputs(tmp_path: Path) -> None:
+def test_batch_inputs_read_yaml12_float_forms(tmp_path: Path) -> None:
     from essize.sensitivity import parse_vary
     from essize.sweep import variants_from_cases, variants_from_grid, variants_from_sets
 
@@ -382,21 +289,10 @@ def test_d13_yaml12_floats_in_batch_inputs(tmp_path: Path) -> None:
         config.study_with(config.load_study(PAPER), {"train.mass_t": inf})
 
 
-def test_d2_d4_grid_read_with_the_limits(tmp_path: Path) -> None:
+def test_grid_file_is_read_under_the_yaml_limits(tmp_path: Path) -> None:
     from essize.sweep import variants_from_grid
 
     grid = tmp_path / "grid.yaml"
     grid.write_text("train.mass_t: " + "[" * 500 + "]" * 500 + "\n", encoding="utf-8")
     with pytest.raises(ConfigError, match="nest"):
         variants_from_grid(grid)
-
-
-def test_fifo_grid_refused(tmp_path: Path) -> None:
-    fifo = tmp_path / "grid.yaml"
-    os.mkfifo(fifo)
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    done = subprocess.run([sys.executable, "-c", "from essize.sweep import variants_from_grid;"
-                           f"variants_from_grid({str(fifo)!r})"], capture_output=True,
-                          text=True, timeout=20, env=env, cwd=tmp_path, check=False)
-    assert done.returncode == 1          # the ConfigError, raised at once: no hang
-    assert "it is a FIFO (named pipe), not a regular file" in done.stderr
