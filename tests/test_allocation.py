@@ -1,5 +1,5 @@
-"""#13 D5 and item 2: what a study may allocate is stated (``limits``), computed before
-anything is allocated, enforced by ``validate`` and by the stage that would allocate it,
+"""What a study may allocate is stated (``limits``), computed before anything is
+allocated, enforced by ``validate`` and by the stage that would allocate it,
 named by the key that drives it with the figure, and raised only on purpose."""
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ def refused(path: Path, *sets: str) -> ConfigError:
 
 
 # --------------------------------------------------------------------------------------
-# D5: the issue's reproducers, each refused by validate with its key and figure
+# studies that would allocate gigabytes, each refused by validate with its key and figure
 
 
 @pytest.mark.parametrize(("override", "path", "figure"), [
@@ -59,8 +59,8 @@ def refused(path: Path, *sets: str) -> ConfigError:
     ("timetable.time_step_s=1e-6", "timetable.time_step_s", "300,000,000 steps"),
     ("driving.position_step_m=1e-4", "driving.position_step_m", "positions per run"),
 ])
-def test_d5_oversized_timetable_refused_by_validate(override: str, path: str,
-                                                     figure: str) -> None:
+def test_oversized_timetable_refused_by_validate(override: str, path: str,
+                                                 figure: str) -> None:
     result = validate(EXAMPLE, override)
     assert_usage_error(result, path, figure, "limits.max_")
     assert "--set limits.max_" in result.stderr    # how to raise it on purpose
@@ -70,18 +70,18 @@ def test_d5_oversized_timetable_refused_by_validate(override: str, path: str,
     ("run.t_s_s=1e6", "run.t_s_s", "100,000,000 steps"),
     ("run.time_step_s=1e-6", "run.time_step_s", "51,000,000 steps"),
 ])
-def test_d5_oversized_run_refused_by_validate(override: str, path: str, figure: str) -> None:
+def test_oversized_run_refused_by_validate(override: str, path: str, figure: str) -> None:
     assert_usage_error(validate(PAPER, override), path, figure, "limits.max_time_steps")
 
 
-def test_d5_refused_before_anything_is_allocated() -> None:
+def test_oversized_study_refused_before_anything_is_allocated() -> None:
     # each of these allocated 6-7.5 GB before the fix; the check is O(1)
     for override in ("timetable.periods.0.headway_s=1e9", "timetable.time_step_s=1e-6",
                      "driving.position_step_m=1e-4"):
         assert peak_bytes(lambda o=override: refused(EXAMPLE, o)) < 20 * 2**20
 
 
-def test_d5_stations_10000_km_apart_name_the_line() -> None:
+def test_stations_10000_km_apart_refused_naming_the_line() -> None:
     data = three_station_data()
     data["line"]["stations"] = [{"name": "A", "km": 0.0}, {"name": "B", "km": 5000.0},
                                 {"name": "C", "km": 10000.0}]
@@ -116,7 +116,7 @@ def test_d5_stations_10000_km_apart_name_the_line() -> None:
     assert "a longer position step" in problem.expected
 
 
-def test_d5_fuzz_case_validate_runs_the_cheap_stages(tmp_path: Path) -> None:
+def test_validate_runs_the_cheap_stages_and_refuses_what_they_refuse(tmp_path: Path) -> None:
     # validate said "valid" and timetable then refused the headway: now validate refuses it
     result = validate(EXAMPLE, "timetable.periods.1.headway_s=20")
     assert_usage_error(result, "timetable.periods.1.headway_s", "the shortest headway")
@@ -127,7 +127,7 @@ def test_d5_fuzz_case_validate_runs_the_cheap_stages(tmp_path: Path) -> None:
 
 
 # --------------------------------------------------------------------------------------
-# Item 2: the limits, their figures and raising them on purpose
+# the limits, their figures and raising them on purpose
 
 
 def test_the_bundled_studies_are_well_within_the_default_limits() -> None:
