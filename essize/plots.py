@@ -17,6 +17,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import pandas as pd
 
+from essize import results
+
 _TITLES = {
     "fig06_eq24_vs_model": "Fig. 6: P_elec from eq. 24 and the numerical model",
     "fig07_gradient": "Fig. 7: P_elec for several gradients alpha [deg]",
@@ -150,12 +152,6 @@ def plot_network(run, result, path: Path, scenario: str | None = None) -> None:
 DPI = 100
 WIDTH_IN = 11.0
 
-# EN 50163:2004 + A1:2007, Table 1 (DC systems): U_min2 (= U_min1 for DC), U_min1, U_n,
-# U_max1, U_max2 [V] per nominal voltage
-EN50163_DC_V = {600.0: (400.0, 400.0, 600.0, 720.0, 800.0),
-                750.0: (500.0, 500.0, 750.0, 900.0, 1000.0),
-                1500.0: (1000.0, 1000.0, 1500.0, 1800.0, 1950.0),
-                3000.0: (2000.0, 2000.0, 3000.0, 3600.0, 3900.0)}
 
 _SCENARIO_STYLES = ("-", "--", ":", "-.")
 
@@ -226,22 +222,6 @@ def _gradient_permille(seg) -> float:
     if seg.gradient_permille is not None:
         return float(seg.gradient_permille)
     return 1000.0 * math.tan(math.radians(seg.gradient_deg or 0.0))
-
-
-def _days_per_year(prof) -> float:
-    return float(prof.scenarios["days_per_year"].sum())
-
-
-def site_surplus_mwh_per_year(prof) -> pd.Series:
-    """Surplus a receptive device at each site would absorb over a year [MWh/yr]: per load
-    scenario and period its surplus per hour [kWh/h] x the period's hours [h/day] x the
-    scenario's days [d/yr], summed; indexed by site (the profiles' attribution sites)."""
-    summ = prof.summary()
-    per = prof.periods[["scenario", "period", "hours", "days_per_year"]].drop_duplicates(
-        ["scenario", "period"])
-    m = summ.merge(per, on=["scenario", "period"])
-    m["mwh"] = m["surplus_kwh_per_h"] * m["hours"] * m["days_per_year"] / 1e3
-    return m.groupby("site", sort=False)["mwh"].sum()
 
 
 def chosen_devices(result, alternative: str | None = None) -> pd.DataFrame:
@@ -422,7 +402,7 @@ def _draw_line(ax, result, alternative: str | None) -> None:
 
 def _draw_site_surplus(ax_s, result, span: float) -> None:
     """Bars of each attribution site's surplus per year [MWh/yr] at its chainage."""
-    surplus = site_surplus_mwh_per_year(result.profiles)
+    surplus = result.profiles.annual.site_surplus_mwh_per_year
     sites = result.profiles.sites.set_index("site")
     width = 0.018 * span
     seen: dict[float, int] = {}
@@ -487,32 +467,6 @@ def plot_line_diagram(result, path: Path, alternative: str | None = None) -> Pat
 
 # -- 2. voltage envelope -----------------------------------------------------------------
 
-def en50163_limits(nominal_v: float | None) -> dict[str, float]:
-    """EN 50163 Table 1 (DC) voltages for a nominal voltage [V]: ``u_min1_v``, ``u_n_v``,
-    ``u_max1_v``, ``u_max2_v`` (U_min2 = U_min1 for DC); empty for a nominal voltage the
-    table does not list."""
-    if nominal_v is None or float(nominal_v) not in EN50163_DC_V:
-        return {}
-    _, u_min1, u_n, u_max1, u_max2 = EN50163_DC_V[float(nominal_v)]
-    return {"u_min1_v": u_min1, "u_n_v": u_n, "u_max1_v": u_max1, "u_max2_v": u_max2}
-
-
-def voltage_envelope(run, edges_km) -> tuple:
-    """Lowest and highest train voltage [V] in each chainage bin (``edges_km`` [km]) over
-    every step of a network run; NaN where no train passed."""
-    import numpy as np
-
-    km, v = run.km, run.result.v_train_v
-    ok = np.isfinite(km) & np.isfinite(v)
-    idx = np.clip(np.searchsorted(edges_km, km[ok], side="right") - 1, 0, len(edges_km) - 2)
-    lo = np.full(len(edges_km) - 1, np.inf)
-    hi = np.full(len(edges_km) - 1, -np.inf)
-    np.minimum.at(lo, idx, v[ok])
-    np.maximum.at(hi, idx, v[ok])
-    lo[~np.isfinite(lo)] = np.nan
-    hi[~np.isfinite(hi)] = np.nan
-    return lo, hi
-
 
 def _run_keys(prof) -> list[tuple[str, str, str]]:
     """(run key, scenario, period) of every network run of a profile result, in order."""
@@ -544,10 +498,10 @@ def voltage_envelope_figure(result, bin_m: float | None = None):
     scenarios = list(dict.fromkeys(result.profiles.scenarios["scenario"]))
     colours = {p: f"C{i % 10}" for i, p in enumerate(periods)}
     styles = {s: _SCENARIO_STYLES[i % len(_SCENARIO_STYLES)] for i, s in enumerate(scenarios)}
-    limits = en50163_limits(study.supply.nominal_voltage_v)
+    limits = results.en50163_limits(study.supply.nominal_voltage_v)
     for ax, (label, prof) in zip(axes[:, 0], cases, strict=True):
         for key, scenario, period in _run_keys(prof):
-            lo, hi = voltage_envelope(prof.runs[key], edges)
+            lo, hi = results.voltage_envelope(prof.runs[key], edges)
             name = f"{scenario}, {period}" if len(scenarios) > 1 else period
             c, ls = colours.get(period, "k"), styles.get(scenario, "-")
             ax.plot(mid, hi, color=c, linestyle=ls, linewidth=1.3, label=f"{name}: max, min")
@@ -606,56 +560,6 @@ def plot_voltage_envelope(result, path: Path) -> Path:
 
 # -- 3. substation load ------------------------------------------------------------------
 
-def _rolling_peak_w(p, n: int, periodic: bool):
-    """Highest mean over ``n`` consecutive steps, per column (wrapping a periodic
-    window)."""
-    import numpy as np
-
-    if n <= 1 or len(p) < 2:
-        return p.max(axis=0)
-    x = np.concatenate([p, p[: n - 1]]) if periodic else p
-    if len(x) < n:
-        return x.mean(axis=0)
-    c = np.cumsum(np.vstack([np.zeros((1, p.shape[1])), x]), axis=0)
-    return ((c[n:] - c[:-n]) / n).max(axis=0)
-
-
-def substation_loads(prof) -> pd.DataFrame:
-    """Per load scenario and substation: the highest DC output over one step
-    (``peak_kw``) and over one minute (``peak_1min_kw``), the mean over the service day
-    (``mean_kw``, the periods weighted by their hours) and the rating (``rating_kw``, NaN
-    where not given) [kW]; ``in_service``."""
-    import numpy as np
-
-    rows = []
-    for scenario in prof.scenarios["scenario"]:
-        periods = prof.periods[prof.periods["scenario"] == scenario]
-        peak = peak1 = energy = hours = None
-        model = None
-        for r in periods.itertuples():
-            run = prof.runs[r.run]
-            model = run.model
-            sel = (np.ones(len(run.t_s), dtype=bool) if run.periodic
-                   else (run.t_s >= r.start_s) & (run.t_s < r.end_s))
-            p = run.result.p_sub_w[sel]
-            if len(p) == 0:
-                continue
-            n = max(1, round(60.0 / run.dt_s))
-            pk, pk1 = p.max(axis=0), _rolling_peak_w(p, n, run.periodic)
-            peak = pk if peak is None else np.maximum(peak, pk)
-            peak1 = pk1 if peak1 is None else np.maximum(peak1, pk1)
-            energy = (0.0 if energy is None else energy) + p.mean(axis=0) * r.hours
-            hours = (0.0 if hours is None else hours) + r.hours
-        if model is None or peak is None:
-            continue
-        for k, name in enumerate(model.names):
-            rows.append({"scenario": str(scenario), "substation": name,
-                         "peak_kw": float(peak[k]) / 1e3, "peak_1min_kw": float(peak1[k]) / 1e3,
-                         "mean_kw": float(energy[k] / hours) / 1e3,
-                         "rating_kw": float(model.rating_w[k]) / 1e3,
-                         "in_service": bool(model.in_service[k])})
-    return pd.DataFrame(rows)
-
 
 def substation_load_figure(result):
     """Per substation (groups) and load scenario (bars): the highest DC output over one
@@ -663,7 +567,7 @@ def substation_load_figure(result):
     substation's rated DC power (a black line over its group)."""
     import numpy as np
 
-    loads = substation_loads(result.profiles)
+    loads = result.profiles.annual.substation_loads
     subs = list(dict.fromkeys(loads["substation"]))
     scenarios = list(dict.fromkeys(loads["scenario"]))
     fig, ax = plt.subplots(figsize=(WIDTH_IN, 4.8), layout="constrained")
@@ -913,62 +817,16 @@ BALANCE_USES = (("traction_mwh_per_year", "traction delivered to the trains", "t
                  "tab:purple"))
 
 
-def annual_energy_balance(prof) -> dict[str, float]:
-    """A profile result's energy balance over a year [MWh/yr] (its average service day
-    x the scenarios' days, :meth:`essize.profiles.ProfileResult.energy_balance`), as where
-    the energy comes from (the grid at the substations' AC side, braking trains, an ESS's
-    net discharge) and where it goes (traction delivered, conductor losses, substation and
-    inverter losses, braking resistors, an ESS's net losses, inverters' export); the two
-    sums agree to the balance's residual. ``recovered_mwh_per_year``: regenerated energy
-    not burnt (taken by other trains, ESS or inverters)."""
-    eb = prof.energy_balance()
-    days = _days_per_year(prof)
-    regen_day = sum(float(w) * _regenerated_kwh_per_day(prof, str(sc))
-                    for sc, w in prof.weights.items())
-    k = days / 1e3
-    ess_net = eb["ess_charge_kwh"] - eb["ess_discharge_kwh"]
-    regen = regen_day * k
-    return {"grid_ac_mwh_per_year": eb["substations_ac_kwh"] * k,
-            "regenerated_mwh_per_year": regen,
-            "ess_net_discharge_mwh_per_year": max(-ess_net, 0.0) * k,
-            "traction_mwh_per_year": (eb["trains_net_kwh"] + regen_day) * k,
-            "conductor_losses_mwh_per_year": eb["losses_kwh"] * k,
-            "substation_losses_mwh_per_year": eb["substation_losses_kwh"] * k,
-            "burnt_mwh_per_year": eb["resistor_kwh"] * k,
-            "ess_losses_mwh_per_year": max(ess_net, 0.0) * k,
-            "returned_ac_mwh_per_year": eb["returned_ac_kwh"] * k,
-            "recovered_mwh_per_year": regen - eb["resistor_kwh"] * k}
-
-
-def _regenerated_kwh_per_day(prof, scenario: str) -> float:
-    """Energy the trains regenerate at their pantographs (before any resistor) over one
-    scenario's service day [kWh/day], counted as
-    :meth:`essize.profiles.ProfileResult.scenario_balance` counts the runs (a steady-state
-    window scaled to its period's hours, a whole-day run once)."""
-    import numpy as np
-
-    total, whole = 0.0, set()
-    for row in prof.periods[prof.periods["scenario"] == scenario].itertuples():
-        run = prof.runs[row.run]
-        if not run.periodic:
-            if row.run in whole:
-                continue
-            whole.add(row.run)
-        kwh = float(-np.minimum(run.result.p_demand_w, 0.0).sum()) * run.dt_s / 3.6e6
-        total += kwh * (row.scale if run.periodic else 1.0)
-    return total
-
-
 def energy_balance_figure(result):
     """Stacked horizontal bars of the energy balance over a year [MWh/yr]: for the network
     without devices and, where the chosen plan invests, with it (the verification's
     network run), where the energy comes from and where it goes
-    (:func:`annual_energy_balance`), with the braking energy reused and burnt in words;
-    below, the smaller terms (losses, burnt, exported) side by side per case."""
-    cases = [("no device", annual_energy_balance(result.profiles))]
+    (:attr:`essize.results.AnnualResults.balance_mwh`), with the braking energy reused and
+    burnt in words; below, the smaller terms (losses, burnt, exported) side by side per case."""
+    cases = [("no device", result.profiles.annual.balance_mwh)]
     sz = result.sizing
     if sz is not None and sz.verified is not None and not chosen_devices(result).empty:
-        cases.append((f"chosen plan ({sz.best})", annual_energy_balance(sz.verified)))
+        cases.append((f"chosen plan ({sz.best})", sz.verified.annual.balance_mwh))
     fig, (ax, ax2) = plt.subplots(
         2, 1, figsize=(WIDTH_IN, 5.6 + 1.5 * len(cases)), layout="constrained",
         gridspec_kw={"height_ratios": [1.2 + 1.5 * len(cases), 3.2]})
@@ -1008,7 +866,7 @@ def energy_balance_figure(result):
     _thousands(ax, "x")
     ax.grid(True, axis="x", alpha=0.3)
     ax.legend(fontsize=7, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.22))
-    days = _days_per_year(result.profiles)
+    days = result.profiles.annual.days_per_year
     ax.set_title(f"Where the energy comes from and where it goes, per year ({days:g} "
                  f"service days)", fontsize=10)
     _small_terms(ax2, cases)

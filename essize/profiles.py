@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from essize import cache
+from essize import cache, results
 from essize.config import Study, scenario_study
 from essize.network import (
     BALANCE_KEYS,
@@ -128,6 +128,11 @@ class ProfileResult:
                 total[k] += eb[k] * (row.scale if run.periodic else 1.0)
         return close_balance(total)
 
+    @functools.cached_property
+    def annual(self) -> results.AnnualResults:
+        """The annual figures of these runs (:mod:`essize.results`), each computed once."""
+        return results.AnnualResults(self)
+
     def energy_balance(self) -> dict[str, float]:
         """The network's energy balance over an average service day [kWh/day] (the
         scenarios weighted by their days) and its relative residual."""
@@ -138,15 +143,6 @@ class ProfileResult:
                 total[k] += w * eb[k]
         return close_balance(total)
 
-    def _burnt_regenerated(self, scenario: str) -> tuple[float, float]:
-        burnt = regenerated = 0.0
-        for row in self.periods[self.periods["scenario"] == scenario].itertuples():
-            run = self.runs[row.run]
-            res, sel = run.result, _rows(run, row)
-            burnt += res.p_resistor_w[sel].sum() * run.dt_s * row.scale
-            regenerated += -np.minimum(res.p_demand_w[sel], 0.0).sum() * run.dt_s * row.scale
-        return burnt, regenerated
-
     def burnt_share_pct(self, scenario: str | None = None) -> float:
         """Energy burnt in braking resistors over all energy regenerated at the
         pantographs [%], over the day of one scenario, or over the year (all scenarios
@@ -154,7 +150,7 @@ class ProfileResult:
         names = [scenario] if scenario is not None else list(self.weights.index)
         burnt = regenerated = 0.0
         for name in names:
-            b, r = self._burnt_regenerated(str(name))
+            b, r = results.burnt_regenerated_j_per_day(self, str(name))
             burnt += self.weights[name] * b
             regenerated += self.weights[name] * r
         return 100.0 * burnt / regenerated if regenerated > 0 else 0.0
@@ -226,13 +222,6 @@ def attribute(run: NetworkRun, sites: pd.DataFrame) -> tuple[np.ndarray, np.ndar
     np.add.at(demand, (rows, nearest), np.maximum(res.p_train_w, 0.0)
               * (res.p_demand_w > 0))
     return surplus, demand
-
-
-def _rows(run: NetworkRun, row: Any) -> np.ndarray:
-    """Steps of a run that belong to a period row (all of them in steady state)."""
-    if run.periodic:
-        return np.ones(len(run.t_s), dtype=bool)
-    return (run.t_s >= row.start_s) & (run.t_s < row.end_s)
 
 
 _CACHE: OrderedDict[tuple, ProfileResult] = OrderedDict()
@@ -454,7 +443,7 @@ def reattribute(prof: ProfileResult, sites: pd.DataFrame) -> ProfileResult:
         run = prof.runs[row.run]
         if row.run not in cache:
             cache[row.run] = attribute(run, sites)
-        frame = _tidy(run, cache[row.run], _rows(run, row), sites, row.period)
+        frame = _tidy(run, cache[row.run], results.period_steps(run, row), sites, row.period)
         frame.insert(0, "scenario", row.scenario)
         frames.append(frame)
     return dataclasses.replace(prof, sites=sites,
@@ -496,7 +485,7 @@ def _profile_scenario(study: Study, fleets: dict[str, Fleet], sites: pd.DataFram
     for p in periods_of:
         run_name = p.name if p.name in runs else "day"
         run = runs[run_name]
-        sel = _rows(run, p)
+        sel = results.period_steps(run, p)
         window_h = (p.headway_s if run.periodic else (p.end_s - p.start_s)) / 3600
         if len(sites):
             frames.append(_tidy(run, attributed[run_name], sel, sites, p.name))

@@ -16,7 +16,7 @@ import pytest
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from essize import plots
+from essize import plots, results
 
 PNG = b"\x89PNG\r\n\x1a\n"
 UNIT = re.compile(r"\[[^\]]+\]")
@@ -221,7 +221,7 @@ def test_line_diagram_of_the_reversible_plan_names_its_inverter(result) -> None:
 
 def test_site_surplus_per_year_adds_up_the_scenarios_days(result) -> None:
     prof = result.profiles
-    mwh = plots.site_surplus_mwh_per_year(prof)
+    mwh = prof.annual.site_surplus_mwh_per_year
     # by hand: per scenario and period kWh/h x hours x days
     summ = prof.summary()
     total = 0.0
@@ -235,15 +235,15 @@ def test_site_surplus_per_year_adds_up_the_scenarios_days(result) -> None:
 
 def test_annual_energy_balance_closes(result) -> None:
     for prof in (result.profiles, result.sizing.verified):
-        bal = plots.annual_energy_balance(prof)
+        bal = prof.annual.balance_mwh
         sources = sum(bal[k] for k, _, _ in plots.BALANCE_SOURCES)
         uses = sum(bal[k] for k, _, _ in plots.BALANCE_USES)
         assert sources == pytest.approx(uses, rel=1e-6)
         eb = prof.energy_balance()
         days = float(prof.scenarios["days_per_year"].sum())
         assert bal["burnt_mwh_per_year"] == pytest.approx(eb["resistor_kwh"] * days / 1e3)
-    base = plots.annual_energy_balance(result.profiles)
-    plan = plots.annual_energy_balance(result.sizing.verified)
+    base = result.profiles.annual.balance_mwh
+    plan = result.sizing.verified.annual.balance_mwh
     # the ESS takes energy that was burnt: less burnt, less drawn from the grid
     assert plan["burnt_mwh_per_year"] < base["burnt_mwh_per_year"]
     assert plan["grid_ac_mwh_per_year"] < base["grid_ac_mwh_per_year"]
@@ -263,13 +263,13 @@ def test_energy_balance_shows_the_base_and_the_plan(result) -> None:
 def test_voltage_envelope_matches_the_runs_and_draws_en50163(result) -> None:
     run = result.profiles.runs["weekday/peak"]
     edges = np.linspace(0.0, 2.5, 51)
-    lo, hi = plots.voltage_envelope(run, edges)
+    lo, hi = results.voltage_envelope(run, edges)
     ok = np.isfinite(run.km)
     assert np.nanmin(lo) == pytest.approx(run.result.v_train_v[ok].min())
     assert np.nanmax(hi) == pytest.approx(run.result.v_train_v[ok].max())
-    assert plots.en50163_limits(750.0) == {"u_min1_v": 500.0, "u_n_v": 750.0,
+    assert results.en50163_limits(750.0) == {"u_min1_v": 500.0, "u_n_v": 750.0,
                                            "u_max1_v": 900.0, "u_max2_v": 1000.0}
-    assert plots.en50163_limits(825.0) == {}
+    assert results.en50163_limits(825.0) == {}
     fig = plots.voltage_envelope_figure(result)
     try:
         assert len(fig.axes) >= 2                  # no device, and the chosen plan
@@ -287,7 +287,7 @@ def test_voltage_envelope_matches_the_runs_and_draws_en50163(result) -> None:
 
 
 def test_substation_loads_against_their_ratings(result) -> None:
-    loads = plots.substation_loads(result.profiles)
+    loads = result.profiles.annual.substation_loads
     assert set(loads["substation"]) == {"S1", "S2"}
     assert (loads["rating_kw"] == 2000.0).all()
     wk = loads[loads["scenario"] == "weekday"].set_index("substation")
@@ -308,10 +308,10 @@ def test_labels_along_the_line_step_out_when_close() -> None:
 
 def test_rolling_peak_wraps_a_periodic_window() -> None:
     p = np.array([[0.0], [0.0], [6.0], [6.0]])
-    assert plots._rolling_peak_w(p, 2, periodic=False)[0] == 6.0
+    assert results.rolling_peak_w(p, 2, periodic=False)[0] == 6.0
     q = np.array([[6.0], [0.0], [0.0], [6.0]])
-    assert plots._rolling_peak_w(q, 2, periodic=True)[0] == 6.0     # last and first
-    assert plots._rolling_peak_w(q, 2, periodic=False)[0] == 3.0
+    assert results.rolling_peak_w(q, 2, periodic=True)[0] == 6.0     # last and first
+    assert results.rolling_peak_w(q, 2, periodic=False)[0] == 3.0
 
 
 def test_unit_label() -> None:

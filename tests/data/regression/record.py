@@ -33,6 +33,9 @@ VOLATILE = {
     "created", "created_utc", "started", "finished", "timestamp", "date", "host",
     "essize_version", "versions", "python", "platform", "path", "out", "folder",
     "cache_dir", "study_path", "report", "files", "written",
+    # the solver's summed interior-point iterations: which site programs are solved warm
+    # (cached) and which in the worker pool depends on timing, not on the figures
+    "iterations",
 }
 
 
