@@ -202,6 +202,7 @@ def en50163_limits(nominal_v: float | None) -> dict[str, float]:
 class AnnualResults:
     """The annual figures of one profile result, each computed on first use and then kept
     (``ProfileResult.annual`` makes one per result; the result is frozen, so they hold).
+    Each access returns a copy (a caller may add to it without changing what others read).
 
     Parameters
     ----------
@@ -216,35 +217,51 @@ class AnnualResults:
         """Service days a year [d/yr]."""
         return days_per_year(self.prof)
 
-    @functools.cached_property
+    @property
     def day_balance_kwh(self) -> dict[str, float]:
         """The network's energy balance over an average service day [kWh/day]
         (:meth:`essize.profiles.ProfileResult.energy_balance`)."""
+        return dict(self._day_balance_kwh)
+
+    @functools.cached_property
+    def _day_balance_kwh(self) -> dict[str, float]:
         return self.prof.energy_balance()
 
-    @functools.cached_property
+    @property
     def network_energies(self) -> dict[str, float]:
         """:func:`network_energies` [MWh/yr]."""
-        return network_energies(self.prof)
+        return dict(self._network_energies)
 
     @functools.cached_property
+    def _network_energies(self) -> dict[str, float]:
+        return network_energies(self.prof)
+
+    @property
     def regenerated_kwh_per_day(self) -> float:
         """Regenerated at the pantographs over an average service day [kWh/day] (the
         scenarios weighted by their days, :func:`regenerated_kwh_per_day`)."""
+        return self._regenerated_kwh_per_day
+
+    @functools.cached_property
+    def _regenerated_kwh_per_day(self) -> float:
         return sum(float(w) * regenerated_kwh_per_day(self.prof, str(sc))
                    for sc, w in self.prof.weights.items())
 
-    @functools.cached_property
+    @property
     def regenerated_mwh_per_year(self) -> float:
         """Regenerated at the pantographs over a year, from the periods' per-hour figures
         (each period's regenerated kWh/h x its hours x its scenario's share of the days,
         x the days a year) [MWh/yr]."""
+        return self._regenerated_mwh_per_year
+
+    @functools.cached_property
+    def _regenerated_mwh_per_year(self) -> float:
         prof = self.prof
         kwh = sum(float(row.regenerated_kwh_per_h) * float(row.hours)
                   * float(prof.weights[row.scenario]) for row in prof.periods.itertuples())
         return kwh * self.days_per_year / 1e3
 
-    @functools.cached_property
+    @property
     def balance_mwh(self) -> dict[str, float]:
         """The energy balance over a year [MWh/yr], as where the energy comes from (the grid
         at the substations' AC side, braking trains, an ESS's net discharge) and where it goes
@@ -253,6 +270,10 @@ class AnnualResults:
         days a year. The two sums agree to the balance's residual. Also the substations' DC
         output (``substations_mwh_per_year``) and ``recovered_mwh_per_year``: regenerated
         energy not burnt (taken by other trains, ESS or inverters)."""
+        return dict(self._balance_mwh)
+
+    @functools.cached_property
+    def _balance_mwh(self) -> dict[str, float]:
         eb = self.day_balance_kwh
         regen_day = self.regenerated_kwh_per_day
         k = self.days_per_year / 1e3
@@ -276,11 +297,15 @@ class AnnualResults:
         what any alternative can recover."""
         return self.balance_mwh["burnt_mwh_per_year"]
 
-    @functools.cached_property
+    @property
     def site_surplus_mwh_per_year(self) -> pd.Series:
         """Surplus a receptive device at each site would absorb over a year [MWh/yr]: per
         load scenario and period its surplus per hour [kWh/h] x the period's hours [h/day]
         x the scenario's days [d/yr], summed; indexed by site (the attribution's sites)."""
+        return self._site_surplus_mwh_per_year.copy()
+
+    @functools.cached_property
+    def _site_surplus_mwh_per_year(self) -> pd.Series:
         prof = self.prof
         summ = prof.summary()
         per = prof.periods[["scenario", "period", "hours", "days_per_year"]].drop_duplicates(
@@ -289,12 +314,16 @@ class AnnualResults:
         m["mwh"] = m["surplus_kwh_per_h"] * m["hours"] * m["days_per_year"] / 1e3
         return m.groupby("site", sort=False)["mwh"].sum()
 
-    @functools.cached_property
+    @property
     def substation_loads(self) -> pd.DataFrame:
         """Per load scenario and substation: the highest DC output over one step
         (``peak_kw``) and over one minute (``peak_1min_kw``), the mean over the service day
         (``mean_kw``, the periods weighted by their hours) and the rating (``rating_kw``,
         NaN where not given) [kW]; ``in_service``."""
+        return self._substation_loads.copy()
+
+    @functools.cached_property
+    def _substation_loads(self) -> pd.DataFrame:
         prof = self.prof
         rows = []
         for scenario in prof.scenarios["scenario"]:

@@ -437,7 +437,7 @@ def period_tables(prof, full: bool = False) -> list[fmt.Table]:
 
 def energy_balance_table(prof) -> fmt.Table:
     """The energy balance of an average service day [kWh], its residuals in a note."""
-    eb = prof.energy_balance()
+    eb = prof.annual.day_balance_kwh
     items = [(k, v) for k, v in eb.items() if not k.startswith("residual")]
     t = fmt.key_value(items, title="Energy balance of an average service day")
     res = max(abs(eb.get("residual_relative", 0.0)), abs(eb.get("residual_ac_relative", 0.0)))

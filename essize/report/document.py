@@ -94,7 +94,7 @@ def summary(result: RunResult) -> dict[str, Any]:
 
 def _tables(result: RunResult) -> dict[str, pd.DataFrame]:
     prof = result.profiles
-    eb = prof.energy_balance()
+    eb = prof.annual.day_balance_kwh
     tables = {
         "key_results": pd.DataFrame([{"quantity": k, "value": v}
                                      for k, v in result.key_results().items()]),

@@ -281,7 +281,7 @@ def profile_tables(result: ProfileResult) -> list[Table]:
     _column(sites, "peak [kW]", True, peaks)
     for i, site in enumerate(wide.index):
         sites.add_row(str(site), *(c[i] for c in cols), peaks[i])
-    eb = result.energy_balance()
+    eb = result.annual.day_balance_kwh
     over = ("the run" if result.single_run else
             f"{'an average' if several else 'the'} service day")
     head = (f"Energy balance over {over} (burnt share {result.burnt_share_pct():.2f} % of "
@@ -331,7 +331,7 @@ def write_profile_outputs(result: ProfileResult, out_dir: str | Path) -> list[Pa
         result.profiles.to_csv(tmp / "profiles.csv", index=False, float_format="%.6g")
         result.summary().to_csv(tmp / "sites.csv", index=False)
         result.periods.to_csv(tmp / "periods.csv", index=False)
-        balances = {"all": result.energy_balance(),
+        balances = {"all": result.annual.day_balance_kwh,
                     **{str(n): result.scenario_balance(str(n))
                        for n in result.scenarios["scenario"]}}
         pd.DataFrame([{"scenario": n, "term": k, "kwh_per_day": v}
