@@ -12,6 +12,9 @@
    process (after a warm-up solve at T = 200) so that its peak resident memory is its own.
    ``--solver NAME`` times another HiGHS method (``ipm``, ``simplex``, ``pdlp``,
    ``choose``), ``--sizes`` other sizes.
+
+The worst agreement and each size's times are recorded in docs/benchmarks.md as
+``check_pypsa_peer``. Needs PyPSA (``pip install pypsa``), which essize does not depend on.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from common import record
 from pypsa_peer import DEFAULT_SOLVER_OPTIONS, pypsa_optimum
 from scipy import sparse
 from scipy.optimize import linprog
@@ -135,17 +139,21 @@ def check_agreement() -> bool:
     print(f"agreement, T = {len(s)}, dt = {dt_s:g} s, w = {w:.1f}, "
           f"{np.count_nonzero(s)} surplus and {np.count_nonzero(q)} demand steps")
     ok = True
+    worst_all = 0.0
     for name, (change, q_scale) in cases.items():
         p = {**PARAMS, **change}
         ref = linprog_optimum(s, q_scale * q, dt_s, w, p)
         got = pypsa_optimum(s, q_scale * q, dt_s, w, p)
         worst = max(rel(ref[k], got[k]) for k in keys)
+        worst_all = max(worst_all, worst)
         ok &= worst <= TOL and got["status"] == "ok: optimal"
         print(f"  {name:15s} {'linprog':>8s}: " + "  ".join(f"{k}={ref[k]:.9g}" for k in keys))
         print(f"  {'':15s} {'pypsa':>8s}: " + "  ".join(f"{k}={got[k]:.9g}" for k in keys))
         print(f"  {'':15s} {'rel diff':>8s}: " + "  ".join(f"{k}={rel(ref[k], got[k]):.1e}"
                                                             for k in keys)
               + f"  [{got['status']}] {'OK' if worst <= TOL else 'MISMATCH'}")
+    record("check_pypsa_peer", f"agreement with linprog, worst of {len(cases)} cases "
+           f"(objective, E, P, P_inv; aim {TOL:g})", worst_all, "-")
     return ok
 
 
@@ -177,6 +185,10 @@ def time_sizes(sizes, solver_options: dict) -> None:
               f"{r['crossover_iterations']}/{r['simplex_iterations']}; "
               f"objective {r['objective_eur']:.6f} EUR/yr, E {r['energy_kwh']:.4f} kWh, "
               f"P {r['power_kw']:.4f} kW, Pinv {r['inverter_kw']:.4f} kW")
+        what = f"T = {T:,} steps"
+        record("check_pypsa_peer", f"{what}: build", r["build_s"], "s")
+        record("check_pypsa_peer", f"{what}: HiGHS run", r["solve_s"], "s")
+        record("check_pypsa_peer", f"{what}: peak memory", r["peak_rss_mb"], "MB")
 
 
 def main() -> None:

@@ -18,12 +18,13 @@ alternative the predicted and simulated saving [MWh/yr] and net benefit [EUR/yr]
 differences and the iterations. Aims (the issue): predicted and simulated within 5 %;
 the sourced case under 60 s on the 2-core benchmark machine. BLAS is pinned to one
 thread. No argument: every case. ``--plans DIR``: each chosen plan written as
-``DIR/CASE-ALTERNATIVE.yaml`` (the schema of ``essize evaluate``).
+``DIR/CASE-ALTERNATIVE.yaml`` (the schema of ``essize evaluate``; ``bench/perturb.py`` reads
+it). Each case's figures are recorded in docs/benchmarks.md as ``coupled CASE``.
 """
 
 from __future__ import annotations
 
-from common import ROOT, machine, pin_one_thread
+from common import ROOT, machine, pin_one_thread, record
 
 pin_one_thread()
 
@@ -57,6 +58,9 @@ def run(name: str, plans: Path | None = None) -> None:
     result = size(study)
     elapsed = time.perf_counter() - t0
     print(f"case {name}: essize size {elapsed:.1f} s, best {result.best}")
+    bench = f"coupled {name}"
+    record(bench, "essize size, the baseline network cached"
+           + (" (aim < 60 s)" if name == "sourced" else ""), elapsed, "s")
     per = result.verification["alternatives"] if result.verification else {}
     if not per:
         print("  no alternative invests")
@@ -66,9 +70,23 @@ def run(name: str, plans: Path | None = None) -> None:
               f"predicted {v['predicted_net_benefit_eur_per_year']:9,.0f}, simulated "
               f"{v['simulated_net_benefit_eur_per_year']:9,.0f} EUR/yr "
               f"({v['net_benefit_difference_pct']:+.1f} %); {v['iterations']} iterations")
+        record(bench, f"{alt}: recovered, predicted", f"{v['predicted_mwh_per_year']:,.1f}",
+               "MWh/yr")
+        record(bench, f"{alt}: recovered, simulated", f"{v['simulated_mwh_per_year']:,.1f}",
+               "MWh/yr", f"{v['difference_pct']:+.1f} % against the prediction")
+        record(bench, f"{alt}: net benefit, predicted",
+               f"{v['predicted_net_benefit_eur_per_year']:,.0f}", "EUR/yr")
+        record(bench, f"{alt}: net benefit, simulated (aim within 5 % of predicted)",
+               f"{v['simulated_net_benefit_eur_per_year']:,.0f}", "EUR/yr",
+               f"{v['net_benefit_difference_pct']:+.1f} % against the prediction")
+        record(bench, f"{alt}: iterations", v["iterations"], "-")
         if result.study.sizing.demand_charge_eur_per_kw_year > 0:
             print(f"      metered peaks' fall: predicted {v['predicted_peak_reduction_kw']:.1f}"
                   f" kW, simulated {v['metered_peak_reduction_kw']:.1f} kW")
+            record(bench, f"{alt}: metered peaks' fall, predicted",
+                   f"{v['predicted_peak_reduction_kw']:.1f}", "kW")
+            record(bench, f"{alt}: metered peaks' fall, simulated",
+                   f"{v['metered_peak_reduction_kw']:.1f}", "kW")
         thr = result.to_dict()["alternatives"][alt]["thresholds"]
         print("      thresholds: " + ", ".join(f"{k} {v:.1f}" for k, v in thr.items()))
         sites = result.alternatives[alt].sites

@@ -16,18 +16,21 @@ of ``essize evaluate``'s schema, e.g. one written by ``python bench/coupled.py C
   discharge) moved ``--volts`` (default 5 V) up and down, for every device at once.
 
 Prints the plan's simulated net benefit, the trials' best five with their gain [%], and
-whether any gains more than 1 % (the issue's criterion). The trials are simulated on the
-local cores (:func:`essize.workers.map_runs`); BLAS is pinned to one thread.
+whether any gains more than 1 % (the issue's criterion), and records the trials and the
+best gain in docs/benchmarks.md as ``perturb PLAN`` (the plan file's name without its
+suffix, e.g. ``sourced-reversible``). The trials are simulated on the local cores
+(:func:`essize.workers.map_runs`); BLAS is pinned to one thread.
 """
 
 from __future__ import annotations
 
-from common import ROOT, machine, pin_one_thread
+from common import ROOT, machine, pin_one_thread, record
 
 pin_one_thread()
 
 import argparse  # noqa: E402
 import time  # noqa: E402
+from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -163,6 +166,10 @@ def main() -> None:
     best = 100 * (scored[0][0] - centre) / abs(centre) if scored else 0.0
     verdict = "a local optimum" if best <= CRITERION_PCT else "NOT a local optimum"
     print(f"best trial {best:+.2f} %: {verdict} to {CRITERION_PCT:g} %")
+    bench = f"perturb {Path(args.plan).stem}"
+    record(bench, "trials one change away", len(tried), "-")
+    record(bench, f"best trial's gain (a local optimum to {CRITERION_PCT:g} %)",
+           f"{best:+.2f}", "%")
 
 
 if __name__ == "__main__":

@@ -7,12 +7,13 @@
 3. The same sweep numerically: every case's trapezoid profile sampled at dt = 0.05 s
    and integrated, vectorised over the cases, as a cross-check of the closed forms at scale.
 
-Prints best-of-N wall times. Pins BLAS/OpenMP to one thread so that "one core" holds.
+Prints best-of-N wall times and records each figure in docs/benchmarks.md. Pins
+BLAS/OpenMP to one thread so that "one core" holds.
 """
 
 from __future__ import annotations
 
-from common import best_of, machine, pin_one_thread
+from common import best_of, machine, pin_one_thread, record
 
 pin_one_thread()
 
@@ -55,15 +56,22 @@ def main() -> None:
     t1p, _ = best_of(lambda: regen(study, "paper"), 20)
     print(f"one paper cycle (5,100 samples, numeric + closed form): physical {t1 * 1e3:.2f} ms, "
           f"paper {t1p * 1e3:.2f} ms; share {r.regen_share_pct:.2f} %")
+    record("regen", "one paper cycle, physical convention (5,100 samples)", t1 * 1e3, "ms")
+    record("regen", "one paper cycle, paper convention (5,100 samples)", t1p * 1e3, "ms")
     m, g, v = grid()
     ts, e = best_of(lambda: closed_form_sweep(study, "physical", mass_t=m, gradient_deg=g,
                                               v_max_mps=v), 20)
     print(f"10,000-case closed-form sweep (mass x gradient x V_max): {ts * 1e3:.2f} ms "
           f"({ts / m.size * 1e9:.0f} ns per case); aim < 1 s")
+    record("regen", "10,000-case closed-form sweep (aim < 1 s)", ts * 1e3, "ms")
+    record("regen", "closed-form sweep, per case", ts / m.size * 1e9, "ns")
     tn, eb = best_of(lambda: numeric_sweep(study, m, g, v), 3)
     diff = np.max(np.abs(eb - e.braking) / np.abs(e.braking))
     print(f"10,000-case numeric sweep of braking (306 samples each): {tn * 1e3:.1f} ms; "
           f"max rel. difference to closed form {diff:.1e}")
+    record("regen", "10,000-case numeric sweep of braking (cross-check)", tn * 1e3, "ms")
+    record("regen", "numeric sweep against the closed form, max relative difference", diff,
+           "-")
     print(f"braking returns {(-e.braking).min() / J_PER_KWH:.2f} to "
           f"{(-e.braking).max() / J_PER_KWH:.2f} kWh over the sweep (negative: steep uphill "
           "braking at low speed draws)")

@@ -13,11 +13,14 @@ synthetic per-second profiles of one site (surplus pulses of 500-2,000 kW for 10
 
 Aims (the sizing issue): at least 5x faster than PyPSA + HiGHS at every size, and a whole
 service day at 1 s (86,400 steps) for one site under 10 s. BLAS is pinned to one thread.
+Each figure is recorded in docs/benchmarks.md (the peer's beside essize's). The peer needs
+PyPSA (``pip install pypsa``), which essize does not depend on; without it only essize's
+figures are printed and recorded.
 """
 
 from __future__ import annotations
 
-from common import machine, pin_one_thread
+from common import machine, pin_one_thread, record
 
 pin_one_thread()
 
@@ -147,8 +150,11 @@ def main() -> None:
         line = (f"{n_sites} x 1 x {n:,}: essize {a['build_s']:.2f} + {a['solve_s']:.2f} = "
                 f"{t_a:.2f} s, {a['peak_mib']:.0f} MiB "
                 f"({sum(s['kept_steps'] for s in a['sites']):,} steps kept)")
+        what = f"{n_sites} x 1 x {n:,} (sites x scenarios x steps)"
         if "error" in b:
             print(line + f" | peer not run: {b['error']}")
+            record("sizing", f"{what}: essize build + solve", t_a, "s", "peer not run")
+            record("sizing", f"{what}: essize peak memory", a["peak_mib"], "MiB")
             continue
         t_b = b["build_s"] + b["solve_s"]
         worst = max(max(rel(x["objective_eur"], y["objective_eur"]),
@@ -159,6 +165,12 @@ def main() -> None:
         print(line + f" | PyPSA {b['build_s']:.2f} + {b['solve_s']:.2f} = {t_b:.2f} s, "
               f"{b['peak_mib']:.0f} MiB | {t_b / t_a:.1f}x faster | max rel. diff "
               f"(objective, E, P, P_inv) {worst:.1e}")
+        record("sizing", f"{what}: essize build + solve", t_a, "s",
+               f"PyPSA + HiGHS {t_b:.2f} s (essize {t_b / t_a:.0f}x quicker; aim 5x)")
+        record("sizing", f"{what}: essize peak memory", a["peak_mib"], "MiB",
+               f"PyPSA {b['peak_mib']:,.0f} MiB")
+        record("sizing", f"{what}: optimum agreement (objective, E, P, P_inv)", worst, "-",
+               "against PyPSA + HiGHS")
         for x in a["sites"][:1]:
             print(f"    site S0: E {x['energy_kwh']:.3f} kWh, P {x['power_kw']:.1f} kW, "
                   f"P_inv {x['inverter_kw']:.1f} kW, objective {x['objective_eur']:,.1f} "

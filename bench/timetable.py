@@ -13,13 +13,13 @@
    (``essize.effort.sample_envelope``). Aim: CPU times within 10 % of the envelope's;
    the trip's run time and energies agree with the envelope's.
 
-Prints best-of-N wall times (part 4: CPU times of the process, taken in turn). Pins
-BLAS/OpenMP to one thread so that "one core" holds.
+Prints best-of-N wall times (part 4: CPU times of the process, taken in turn) and records
+each figure in docs/benchmarks.md. Pins BLAS/OpenMP to one thread so that "one core" holds.
 """
 
 from __future__ import annotations
 
-from common import best_of, machine, pin_one_thread
+from common import best_of, machine, pin_one_thread, record
 
 pin_one_thread()
 
@@ -113,6 +113,12 @@ def curves() -> None:
     print(f"  trip time {tr_c.duration_s:.2f} vs {tr.duration_s:.2f} s "
           f"({(tr_c.duration_s / tr.duration_s - 1) * 100:+.3f} %), net energy {e_c:.3f} vs "
           f"{e:.3f} kWh ({(e_c / e - 1) * 100:+.3f} %)")
+    record("timetable", "20-station trip, train from effort tables (CPU)", t_c * 1e3, "ms",
+           f"envelope {t_e * 1e3:.1f} ms ({(t_c / t_e - 1) * 100:+.1f} %; aim within 10 %)")
+    record("timetable", "20-station trip, tables against envelope: trip time",
+           (tr_c.duration_s / tr.duration_s - 1) * 100, "%")
+    record("timetable", "20-station trip, tables against envelope: net energy",
+           (e_c / e - 1) * 100, "%")
     d_env, d_tab = day_study(), day_study(LU_TABLES)
     (t_de, t_dc), (r_e, r_c) = interleaved((lambda: timetable(d_env),
                                             lambda: timetable(d_tab)), 5)
@@ -122,6 +128,8 @@ def curves() -> None:
           f"aim within 10 %; runs {run_c:.1f} vs {run_e:.1f} s "
           f"({(run_c / run_e - 1) * 100:+.3f} %), day energy {fc.energy_kwh() / 1e3:.2f} vs "
           f"{fe.energy_kwh() / 1e3:.2f} MWh")
+    record("timetable", "whole service day, train from effort tables (CPU)", t_dc, "s",
+           f"envelope {t_de:.2f} s ({(t_dc / t_de - 1) * 100:+.1f} %; aim within 10 %)")
 
 
 def main() -> None:
@@ -130,17 +138,25 @@ def main() -> None:
     t_trip, (_, tr, samples) = best_of(lambda: trip_at_half_second(s20), 10)
     print(f"20-station trip (19 runs at 5 m steps, {len(samples['km'])} samples at 0.5 s): "
           f"{t_trip * 1e3:.1f} ms; aim < 20 ms")
+    record("timetable", "20-station trip: 19 minimum-time runs at 5 m, sampled at 0.5 s "
+           "(aim < 20 ms)", t_trip * 1e3, "ms")
     _, (_, tr1, _) = best_of(lambda: trip_at_half_second(s20, 1.0), 1)
     e5, e1 = tr.e_elec_j[-1] / 3.6e6, tr1.e_elec_j[-1] / 3.6e6
     print(f"  accuracy of 5 m vs 1 m steps: trip time {tr.duration_s:.2f} vs "
           f"{tr1.duration_s:.2f} s, net energy {e5:.3f} vs {e1:.3f} kWh "
           f"({abs(e5 / e1 - 1) * 100:.3f} %)")
+    record("timetable", "5 m steps against 1 m: trip time", (tr.duration_s / tr1.duration_s - 1)
+           * 100, "%")
+    record("timetable", "5 m steps against 1 m: net energy", (e5 / e1 - 1) * 100, "%")
     day = day_study()
     t_day, res = best_of(lambda: timetable(day), 3)
     fleet = res.fleets["day"]
     print(f"whole service day, 05:30-24:00 at 1 s ({fleet.km.shape[0]:,} steps x "
           f"{fleet.km.shape[1]} trains, peak {int(res.periods['trains_in_service'].max())} in "
           f"service): {t_day:.2f} s; aim < 2 s")
+    record("timetable", f"whole service day at 1 s ({fleet.km.shape[0]:,} steps, up to "
+           f"{int(res.periods['trains_in_service'].max())} trains in service; aim < 2 s)",
+           t_day, "s")
     print(f"  day energy at the pantograph {fleet.energy_kwh() / 1e3:.1f} MWh, of which "
           f"returned {-fleet.p_elec_kw.clip(max=0).sum() / 3.6e6:.1f} MWh")
     curves()
