@@ -41,7 +41,7 @@ def yaml_error(text: str) -> ConfigError:
 
 
 def bomb(levels: int) -> str:
-    """The issue's alias bomb: level k is a list of ten aliases of level k-1."""
+    """An alias bomb ("billion laughs"): level k is a list of ten aliases of level k-1."""
     lines = ["a0: &a0 [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]"]
     lines += [f"a{k}: &a{k} [" + ", ".join([f"*a{k - 1}"] * 10) + "]"
               for k in range(1, levels + 1)]
