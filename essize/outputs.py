@@ -225,9 +225,19 @@ def _fsync(path: Path) -> None:
         os.close(fd)
 
 
-#: The temporary folders this process is writing (it holds their writer locks: taking
-#: their folder lock too would wait for itself).
-_OWN: set[str] = set()
+class WritingFolders:
+    """The temporary folders this process is writing, by real path (it holds their writer
+    locks: taking their folder lock too would wait for itself)."""
+
+    def __init__(self) -> None:
+        self.paths: set[str] = set()
+
+    def __contains__(self, path: object) -> bool:
+        return path in self.paths
+
+
+#: this process's temporary folders being written (:func:`atomic_dir`)
+WRITING = WritingFolders()
 
 
 @contextmanager
@@ -241,7 +251,7 @@ def _folder_lock(folder: Path) -> Iterator[None]:
     except ImportError:  # pragma: no cover - not POSIX
         yield
         return
-    if os.path.realpath(folder) in _OWN:    # a temporary folder this process writes
+    if os.path.realpath(folder) in WRITING:    # a temporary folder this process writes
         yield
         return
     fd = os.open(folder, os.O_RDONLY)
@@ -384,7 +394,7 @@ def atomic_dir(path: str | Path, option: str = "--out", *, replace: bool = False
         lock = os.open(tmp, os.O_RDONLY)
         _lock_fd(lock)          # held while writing: the folder is not stale
     own = os.path.realpath(tmp)
-    _OWN.add(own)
+    WRITING.paths.add(own)
     try:
         with doing("write into", path):
             yield tmp
@@ -407,7 +417,7 @@ def atomic_dir(path: str | Path, option: str = "--out", *, replace: bool = False
             if old is not None:
                 _remove_tree(old)
     finally:
-        _OWN.discard(own)
+        WRITING.paths.discard(own)
         os.close(lock)
         if tmp.exists():
             _remove_tree(tmp)

@@ -30,14 +30,13 @@ import functools
 import hashlib
 import json
 import math
-from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from essize import cache, results
+from essize import cache, results, session
 from essize.config import Study, scenario_study
 from essize.network import (
     BALANCE_KEYS,
@@ -224,45 +223,22 @@ def attribute(run: NetworkRun, sites: pd.DataFrame) -> tuple[np.ndarray, np.ndar
     return surplus, demand
 
 
-_CACHE: OrderedDict[tuple, ProfileResult] = OrderedDict()
-# profiles kept per process: the latest CACHE_SIZE at least, and up to CACHE_MAX while
-# all of them hold no more than CACHE_STEPS network steps (two service days at 1 s of
-# three load scenarios, a day holding tens of MB; the example's steady-state windows are
-# 3,000 steps). Evaluating an ESS plan uses three profiles (the network, the network with
-# the plan's ESS sites bonded, the plan), which two entries evicted in turn, each
-# evaluation simulating the bonded network again: a local-search storage trial on the
-# example's supercapacitor case took 0.28-0.31 s, 0.12-0.16 s with the three kept.
-CACHE_SIZE = 2
-CACHE_MAX = 8
-CACHE_STEPS = 2 * 3 * 70_400
-
-
-def _steps(prof: ProfileResult) -> int:
-    return sum(len(run.t_s) for run in prof.runs.values())
-
-
-# the latest studies' key texts, by the identity of the (frozen) study and the fields left
-# out: a plan's evaluation asks for its scenarios' keys twice (the timetable, the profile)
-# and each dump of a whole study costs about 1 ms
-_KEY_TEXTS: OrderedDict[tuple[int, frozenset], tuple[Study, str, str]] = OrderedDict()
-KEY_TEXTS_KEPT = 64
 _PHYSICS_EXCLUDED = frozenset({"name", "description", "sizing"})
 _TIMETABLE_EXCLUDED = frozenset({"name", "description", "sizing", "supply", "scenarios"})
 
 
 def _key_text(study: Study, exclude: frozenset) -> tuple[str, str]:
     """The study without the fields ``exclude`` as sorted JSON, and its SHA-256 (hex);
-    the same study object gives them again without a dump."""
+    the same study object gives them again without a dump (kept in the session's
+    ``key_texts``: a plan's evaluation asks for its scenarios' keys twice)."""
+    kept = session.current().key_texts
     key = (id(study), exclude)
-    hit = _KEY_TEXTS.get(key)
+    hit = kept.get(key)
     if hit is not None and hit[0] is study:
-        _KEY_TEXTS.move_to_end(key)
         return hit[1], hit[2]
     text = json.dumps(study.model_dump(mode="json", exclude=set(exclude)), sort_keys=True)
     digest = hashlib.sha256(text.encode()).hexdigest()
-    _KEY_TEXTS[key] = (study, text, digest)
-    while len(_KEY_TEXTS) > KEY_TEXTS_KEPT:
-        _KEY_TEXTS.popitem(last=False)
+    kept.put(key, (study, text, digest))
     return text, digest
 
 
@@ -271,10 +247,6 @@ def physics_key(study: Study, sites: pd.DataFrame | None = None) -> tuple:
     sizing block (the economics), and the candidate sites."""
     names = tuple(sites["site"]) if sites is not None else None
     return _key_text(study, _PHYSICS_EXCLUDED)[1], names
-
-
-_TIMETABLES: OrderedDict[str, TimetableResult] = OrderedDict()
-TIMETABLE_CACHE_SIZE = 8   # timetables kept per process (one per load scenario)
 
 
 # the modules (and packages) of essize a timetable is computed by: their source is part
@@ -292,14 +264,11 @@ def timetable_cached(study: Study) -> TimetableResult:
     process and, across processes, in the on-disk cache (:mod:`essize.cache`: the same
     inputs, and the source of :data:`TIMETABLE_MODULES`); returned with this study."""
     text, key = _key_text(study, _TIMETABLE_EXCLUDED)
-    if key in _TIMETABLES:
-        _TIMETABLES.move_to_end(key)
-        result = _TIMETABLES[key]
-    else:
+    kept = session.current().timetables
+    result = kept.get(key)
+    if result is None:
         result = cache.cached("timetable", text, TIMETABLE_MODULES, lambda: timetable(study))
-        _TIMETABLES[key] = result
-        while len(_TIMETABLES) > TIMETABLE_CACHE_SIZE:
-            _TIMETABLES.popitem(last=False)
+        kept.put(key, result)
     # computed for (or read from the disk for) another study with the same inputs
     return result if result.study is study else dataclasses.replace(result, study=study)
 
@@ -308,25 +277,23 @@ def profile_cached(study: Study, sites: pd.DataFrame | None = None,
                    tt: TimetableResult | None = None, progress: ProgressLike = None,
                    base: ProfileResult | None = None) -> ProfileResult:
     """:func:`profile`, reused when only the economics (or the name) changed since a
-    recent call in this process: a sweep over prices and costs then re-solves the sizing
-    without simulating the network again. ``progress``: as in :func:`profile` (a reused
-    result is the stage ``network and profiles (reused)``). ``base``: as in
-    :func:`profile`; a profile computed from one is not kept (a later call simulates
+    recent call in this session (:mod:`essize.session`): a sweep over prices and costs
+    then re-solves the sizing without simulating the network again. ``progress``: as in
+    :func:`profile` (a reused result is the stage ``network and profiles (reused)``).
+    ``base``: as in :func:`profile`; a profile computed from one is not kept (a later call simulates
     afresh), so that a plan's evaluation never depends on what was simulated before it,
     and the cache keeps the profiles such calls share (the network without devices, the
     plan perturbed)."""
     key = physics_key(study, sites)
-    if key in _CACHE:
-        _CACHE.move_to_end(key)
+    kept = session.current().profiles
+    hit = kept.get(key)
+    if hit is not None:
         as_progress(progress).stage("network and profiles (reused)")
-        return dataclasses.replace(_CACHE[key], study=study)
+        return dataclasses.replace(hit, study=study)
     if base is not None:
         return profile(study, tt=tt, sites=sites, progress=progress, base=base)
     result = profile(study, tt=tt, sites=sites, progress=progress)
-    _CACHE[key] = result
-    while len(_CACHE) > CACHE_SIZE and (len(_CACHE) > CACHE_MAX or sum(
-            map(_steps, _CACHE.values())) > CACHE_STEPS):
-        _CACHE.popitem(last=False)
+    kept.put(key, result)
     return result
 
 

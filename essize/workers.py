@@ -12,10 +12,9 @@ worker the sweep already uses the cores. ``ESSIZE_WORKERS`` sets the pool's size
 (default: the cores this process may use; 1: no pool).
 
 The pool pays only for enough work: a caller gives the least total work worth it
-(``min_work``, in the units of :func:`_size`), and less runs in-process (the example's
-profile, 15 steady-state windows of about 4,200 train-steps each, simulates in about 0.3 s
-in one process, while each worker forked before the compiled network kernel was loaded
-spent 1.5-2 s loading it). When the pool is first made, the largest job runs here first:
+(``min_work``, in the units of :func:`_size`), and less runs in-process (a small
+profile simulates faster in one process than a worker forked before the compiled network
+kernel was loaded takes to load it). When the pool is first made, the largest job runs here first:
 whatever the jobs share and load on first use (the kernel's machine code) is then loaded
 before the fork, and the workers inherit it.
 
@@ -37,24 +36,54 @@ import threading
 from collections.abc import Callable, Sequence
 from typing import Any
 
-_POOL: concurrent.futures.ProcessPoolExecutor | None = None
-_POOL_SIZE = 0
-_PENDING: set[Pending] = set()      # submit_runs' work not yet collected
-# set in the pool's workers: a worker inherits the parent's pool object at the fork, but
-# not its threads, so work it maps itself (a job that maps network runs) runs in it
-_IN_WORKER = False
+
+class PoolState:
+    """The process's pool of forked workers and the work given to it, in one object
+    (:data:`POOL`): ``executor`` (None until first needed), its ``size``, the ``pending``
+    work of :func:`submit_runs` not yet collected, and ``in_worker``, set in the pool's
+    workers (a worker inherits the parent's state at the fork, but not its threads, so
+    work it maps itself runs in it). :meth:`shutdown` stops the pool."""
+
+    def __init__(self) -> None:
+        self.executor: concurrent.futures.ProcessPoolExecutor | None = None
+        self.size = 0
+        self.pending: set[Pending] = set()
+        self.in_worker = False
+
+    def make(self, n: int) -> concurrent.futures.ProcessPoolExecutor:
+        """A new pool of ``n`` forked workers (the old one shut down)."""
+        if self.executor is not None:
+            self.executor.shutdown(wait=False, cancel_futures=True)
+        self.executor = concurrent.futures.ProcessPoolExecutor(
+            max_workers=n, mp_context=multiprocessing.get_context("fork"),
+            initializer=_mark_worker)
+        self.size = n
+        return self.executor
+
+    def busy(self) -> bool:
+        """Whether work given to :func:`submit_runs` is still running on the pool."""
+        return any(pending.running() for pending in list(self.pending))
+
+    def shutdown(self) -> None:
+        """Stop the pool (waiting for its work) and forget it."""
+        if self.executor is not None:
+            self.executor.shutdown(wait=True, cancel_futures=True)
+            self.executor = None
+
+
+#: this process's pool (made on first use by :func:`map_runs` or :func:`submit_runs`)
+POOL = PoolState()
 
 
 def _mark_worker() -> None:
     """The pool's initializer: this process is one of its workers."""
-    global _IN_WORKER
-    _IN_WORKER = True
+    POOL.in_worker = True
 
 
 def workers() -> int:
     """How many processes the runs may use (one in a worker of the pool: its work
     runs in it, never on a pool of its own)."""
-    if _IN_WORKER:
+    if POOL.in_worker:
         return 1
     env = os.environ.get("ESSIZE_WORKERS")
     if env is not None:
@@ -87,24 +116,23 @@ def map_runs(fn: Callable[..., Any], items: Sequence[tuple], min_work: int = 0
     results in order, a worker's exception raised here. While work given to
     :func:`submit_runs` is still running on the pool, this runs in-process (beside it),
     so that it does not wait behind that work."""
-    global _POOL, _POOL_SIZE
     n = min(workers(), len(items))
     if (n <= 1 or (min_work > 0 and sum(_size(item) for item in items) < min_work)
-            or _busy() or not _can_fork()):
+            or POOL.busy() or not _can_fork()):
         return [fn(*item) for item in items]
     # the longest first, so that the last ones to finish are short
     order = sorted(range(len(items)), key=lambda i: -_size(items[i]))
     done: dict[int, Any] = {}
-    if _POOL is None or n > _POOL_SIZE:
+    pool = POOL.executor
+    if pool is None or n > POOL.size:
         # the largest job here, before the fork: what it loads, the workers inherit
         first = order.pop(0)
         done[first] = fn(*items[first])
         if _foreign_threads():          # the job started a thread: no fork now
             done.update({i: fn(*items[i]) for i in order})
             return [done[i] for i in range(len(items))]
-        _make_pool(n)
-    assert _POOL is not None
-    futures = {i: _POOL.submit(fn, *items[i]) for i in order}
+        pool = POOL.make(n)
+    futures = {i: pool.submit(fn, *items[i]) for i in order}
     done.update({i: f.result() for i, f in futures.items()})
     return [done[i] for i in range(len(items))]
 
@@ -125,25 +153,25 @@ class Pending:
         self._out: list[Any] | None = None
         n = min(workers(), len(items) + 1)
         if n > 1 and items and _can_fork():
-            if _POOL is None or workers() > _POOL_SIZE:
-                _make_pool(workers())
-            assert _POOL is not None
+            pool = POOL.executor
+            if pool is None or workers() > POOL.size:
+                pool = POOL.make(workers())
             batches: list[list[int]] = [[] for _ in range(n - 1)]
             load = [0] * len(batches)
             for i in sorted(range(len(items)), key=lambda i: -_size(items[i])):
                 k = load.index(min(load))
                 batches[k].append(i)
                 load[k] += max(_size(items[i]), 1)
-            self._futures = [(b, _POOL.submit(_run_batch, fn, [items[i] for i in b]))
+            self._futures = [(b, pool.submit(_run_batch, fn, [items[i] for i in b]))
                              for b in batches if b]
-            _PENDING.add(self)
+            POOL.pending.add(self)
 
     def running(self) -> bool:
         """Whether some of the work has not finished yet."""
         return any(not f.done() for _, f in self._futures)
 
     def _close(self) -> None:
-        _PENDING.discard(self)
+        POOL.pending.discard(self)
 
     def cancel(self) -> None:
         for _, f in self._futures:
@@ -180,24 +208,8 @@ def submit_runs(fn: Callable[..., Any], items: Sequence[tuple]) -> Pending:
     return Pending(fn, items)
 
 
-def _busy() -> bool:
-    """Whether work given to :func:`submit_runs` is still running on the pool."""
-    return any(pending.running() for pending in list(_PENDING))
-
-
 def _can_fork() -> bool:
     return not _foreign_threads() and "fork" in multiprocessing.get_all_start_methods()
-
-
-def _make_pool(n: int) -> None:
-    """A new pool of ``n`` forked workers (the old one shut down)."""
-    global _POOL, _POOL_SIZE
-    if _POOL is not None:
-        _POOL.shutdown(wait=False, cancel_futures=True)
-    _POOL = concurrent.futures.ProcessPoolExecutor(
-        max_workers=n, mp_context=multiprocessing.get_context("fork"),
-        initializer=_mark_worker)
-    _POOL_SIZE = n
 
 
 def _foreign_threads() -> int:
@@ -209,14 +221,9 @@ def _foreign_threads() -> int:
                and t.name != "QueueFeederThread")
 
 
-@atexit.register
-def _shutdown() -> None:
-    """Stop the pool before the interpreter tears its modules down (else its manager
-    thread's callback can fail noisily at exit)."""
-    global _POOL
-    if _POOL is not None:
-        _POOL.shutdown(wait=True, cancel_futures=True)
-        _POOL = None
+# the pool stops before the interpreter tears its modules down (else its manager thread's
+# callback can fail noisily at exit)
+atexit.register(POOL.shutdown)
 
 
 def _size(item: tuple) -> int:

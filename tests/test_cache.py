@@ -12,9 +12,10 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
-from essize import cache, profiles
+from essize import cache, profiles, session
 from essize.cli import app
 from essize.config import load_study, study_with, validate_study
+from essize.session import Session
 from essize.timetable import timetable
 from tests.helpers_line import EXAMPLE, three_station_data
 
@@ -24,7 +25,7 @@ def on_disk(tmp_path, monkeypatch):
     """The cache on, in a fresh folder, with no timetable kept in this process."""
     monkeypatch.setenv("ESSIZE_CACHE", "1")
     monkeypatch.setenv("ESSIZE_CACHE_DIR", str(tmp_path / "cache"))
-    monkeypatch.setattr(profiles, "_TIMETABLES", type(profiles._TIMETABLES)())
+    monkeypatch.setattr(session.current(), "timetables", Session().timetables)
     return tmp_path / "cache"
 
 
@@ -52,7 +53,7 @@ def entries(folder):
 
 def fresh_process():
     """What a new process sees: nothing kept in memory."""
-    profiles._TIMETABLES.clear()
+    session.current().timetables.clear()
 
 
 def assert_same(a, b):
@@ -170,7 +171,7 @@ def test_unwritable_folder_only_computes(tmp_path, monkeypatch, calls):
     blocker.write_text("not a folder")
     monkeypatch.setenv("ESSIZE_CACHE", "1")
     monkeypatch.setenv("ESSIZE_CACHE_DIR", str(blocker / "cache"))
-    monkeypatch.setattr(profiles, "_TIMETABLES", type(profiles._TIMETABLES)())
+    monkeypatch.setattr(session.current(), "timetables", Session().timetables)
     got = profiles.timetable_cached(small())
     assert calls[0] == 1
     assert_same(got, timetable(small()))

@@ -11,10 +11,12 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
+from essize import session
 from essize.cli import app
 from essize.config import validate_study
 from essize.errors import ConfigError
 from essize.plans import EssPlan, InverterPlan, Plan, evaluate, metered_peaks_kw, plan_of
+from essize.session import Session
 from tests.helpers import assert_usage_error, line_of, write
 from tests.helpers_line import problem_at
 from tests.test_sizing import small_line_data
@@ -109,11 +111,10 @@ def test_evaluating_ess_plans_in_turn_simulates_only_the_plans(small, monkeypatc
     its ESS sites, the plan): all three stay in the profile cache, so that a second plan
     with its ESS at the same sites simulates only itself (two entries evicted in turn,
     and each evaluation simulated the bonded network again)."""
-    from collections import OrderedDict
 
     from essize import profiles
 
-    monkeypatch.setattr(profiles, "_CACHE", OrderedDict())
+    monkeypatch.setattr(session.current(), "profiles", Session().profiles)
     simulated: list = []
     real = profiles.profile
 

@@ -9,6 +9,7 @@ from io import StringIO
 import pytest
 from rich.console import Console
 
+from essize import session
 from essize.progress import (
     NO_PROGRESS,
     Progress,
@@ -17,6 +18,7 @@ from essize.progress import (
     as_progress,
     prefixed,
 )
+from essize.session import Session
 
 ELAPSED = re.compile(r"\d+:\d\d:\d\d")
 
@@ -106,16 +108,14 @@ def recorded():
     """run_study of the sizing tests' small line, ESS with the network in the loop, with
     this process's profiles forgotten (a test run earlier in the same process may have
     profiled the same line: the stage would then be "network and profiles (reused)")."""
-    from collections import OrderedDict
 
-    from essize import profiles
     from essize.config import validate_study
     from essize.pipeline import run_study
     from tests.test_sizing import small_line_data
 
     rec = Recorder()
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(profiles, "_CACHE", OrderedDict())
+        mp.setattr(session.current(), "profiles", Session().profiles)
         result = run_study(validate_study(small_line_data(network=True)), progress=rec)
     return rec, result
 
@@ -152,14 +152,12 @@ def test_the_coupling_loop_reports_its_iterations(recorded) -> None:
 def test_run_study_with_a_callable_hears_the_stage_names(monkeypatch) -> None:
     """(This process's profiles forgotten, as in ``recorded``: after test_sizing.py in
     the same process the stage was "network and profiles (reused)".)"""
-    from collections import OrderedDict
 
-    from essize import profiles
     from essize.config import validate_study
     from essize.pipeline import run_study
     from tests.test_sizing import small_line_data
 
-    monkeypatch.setattr(profiles, "_CACHE", OrderedDict())
+    monkeypatch.setattr(session.current(), "profiles", Session().profiles)
     d = small_line_data()
     del d["sizing"]
     names: list[str] = []

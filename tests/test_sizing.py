@@ -21,6 +21,7 @@ import scipy.sparse as sp
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from essize import session
 from essize.config import Technology, study_with
 from essize.sizing import Economics, SiteData, SiteProgram, crf
 from essize.sizing.program import screened
@@ -734,7 +735,6 @@ def test_a_sweep_over_prices_re_solves_the_compiled_programs(monkeypatch) -> Non
     """Only the economics changed: the network is not simulated again and each site's
     compiled program is re-solved with new parameter values, with the same optimum as a
     program built afresh. (Each process keeps its own programs: in one process here.)"""
-    import essize.profiles as profiles
     import essize.sizing as sizing
 
     monkeypatch.setenv("ESSIZE_WORKERS", "1")
@@ -748,7 +748,7 @@ def test_a_sweep_over_prices_re_solves_the_compiled_programs(monkeypatch) -> Non
     assert reused.profiles.runs is first.profiles.runs                # no new simulation
     assert all(sizing._PROGRAMS[k] is p for k, p in programs.items())   # no new build
     sizing._PROGRAMS.clear()
-    profiles._CACHE.clear()
+    session.current().profiles.clear()
     fresh = sizing.size(dearer, verify=False)
     a, b = reused.alternatives["ess"].sites["B"], fresh.alternatives["ess"].sites["B"]
     assert a.objective_keur == pytest.approx(b.objective_keur, rel=RTOL)

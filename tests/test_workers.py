@@ -28,9 +28,9 @@ def _items(sizes: list[int]) -> list[tuple]:
 def two_workers(monkeypatch):
     """Two workers, and no pool left by an earlier test (nor by this one)."""
     monkeypatch.setenv("ESSIZE_WORKERS", "2")
-    workers._shutdown()
+    workers.POOL.shutdown()
     yield
-    workers._shutdown()
+    workers.POOL.shutdown()
 
 
 def test_small_work_stays_in_process(two_workers):
@@ -38,7 +38,7 @@ def test_small_work_stays_in_process(two_workers):
     done = workers.map_runs(_job, items, min_work=1000)
     assert [pid for pid, _ in done] == [os.getpid()] * 3
     assert [v for _, v in done] == [20.0, 40.0, 60.0]
-    assert workers._POOL is None
+    assert workers.POOL.executor is None
 
 
 def _run_fresh(script: Path, source: str) -> dict:
@@ -165,9 +165,9 @@ if __name__ == "__main__":
     items = [(2.0, types.SimpleNamespace(km=np.ones(n))) for n in (300, 1000, 200)]
     pending = workers.submit_runs(slow, items)
     beside = workers.map_runs(job, items)         # while it runs: in this process
-    during = workers._busy()
+    during = workers.POOL.busy()
     done = pending.result()
-    finished = workers._busy()
+    finished = workers.POOL.busy()
     again = pending.result()
     after = workers.map_runs(job, items)          # collected: the pool again
     bad = workers.submit_runs(fails, items)
@@ -180,7 +180,7 @@ if __name__ == "__main__":
     dropped.cancel()
     print(json.dumps({"pid": os.getpid(), "beside": beside, "during": during, "done": done,
                       "again": again, "after": after, "raised": raised, "finished": finished,
-                      "left": len(workers._PENDING)}))
+                      "left": len(workers.POOL.pending)}))
 """
 
 
@@ -216,7 +216,7 @@ def test_submitted_work_without_a_pool_runs_when_asked_for(monkeypatch):
 
     pending = workers.submit_runs(job, [(1,), (2,), (3,)])
     assert calls == []                      # nothing yet
-    assert not workers._busy()              # and map_runs is not held to this process
+    assert not workers.POOL.busy()              # and map_runs is not held to this process
     assert pending.result() == [10, 20, 30]
     assert pending.result() == [10, 20, 30]
     assert calls == [1, 2, 3]               # once

@@ -4,12 +4,12 @@ on a validated study, and the study of one scenario."""
 from __future__ import annotations
 
 import copy
-from collections import OrderedDict
 from collections.abc import Iterable
 from typing import Any
 
 from pydantic import ValidationError
 
+from essize import session
 from essize.config.base import ALTERNATIVE_KEYS
 from essize.config.checks import check_study
 from essize.config.effort_tables import REPLACES
@@ -147,27 +147,20 @@ def apply_overrides(data: dict, overrides: Iterable[str]) -> tuple[dict, set[tup
     return data, paths
 
 
-# the latest scenario studies, by the identity of the study and the scenario (both frozen):
-# a study is checked by building its scenarios' studies (check_scenarios) and simulated by
-# building them again (essize.profiles.profile), each a validation of the whole study
-_SCENARIO_STUDIES: OrderedDict[tuple[int, int], tuple[Study, Scenario, Study]] = \
-    OrderedDict()
-SCENARIO_STUDIES_KEPT = 32
-
-
 def scenario_study(study: Study, scenario: Scenario) -> Study:
     """The study of one scenario: load factors scaled, changes applied, no scenarios
     block. ConfigError if the result is not a valid study (e.g. a load factor above 2).
-    The same study and scenario objects give the same (frozen) result, built once."""
+    The same study and scenario objects give the same (frozen) result, built once (kept in
+    the session's ``scenario_studies``, :mod:`essize.session`: a study is checked by
+    building its scenarios' studies and simulated by building them again, each a
+    validation of the whole study)."""
+    kept = session.current().scenario_studies
     key = (id(study), id(scenario))
-    hit = _SCENARIO_STUDIES.get(key)
+    hit = kept.get(key)
     if hit is not None and hit[0] is study and hit[1] is scenario:
-        _SCENARIO_STUDIES.move_to_end(key)
         return hit[2]
     variant = _scenario_study(study, scenario)
-    _SCENARIO_STUDIES[key] = (study, scenario, variant)
-    while len(_SCENARIO_STUDIES) > SCENARIO_STUDIES_KEPT:
-        _SCENARIO_STUDIES.popitem(last=False)
+    kept.put(key, (study, scenario, variant))
     return variant
 
 
