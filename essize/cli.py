@@ -112,7 +112,14 @@ def command(name: str, epilog: str = EXIT_CODES) -> Callable[[Callable], Callabl
     return app.command(name, cls=EssizeCommand, epilog=epilog)
 
 
-_state = {"debug": False}
+class GlobalOptions:
+    """The options given before the command (``essize --debug ...``), for the command's
+    error handling."""
+
+    debug: bool = False
+
+
+OPTIONS = GlobalOptions()
 # at exit (after the handlers registered later, the worker pool's among them), leave the
 # objects of a finished command out of the interpreter's last garbage collections: with
 # NumPy, pandas and numba's compiler loaded that saves about 0.2-0.3 s of every command
@@ -173,7 +180,7 @@ def main(
         "(as ESSIZE_CACHE=0).")] = False,
 ) -> None:
     """essize: regenerative energy, DC networks and ESS sizing for DC rail."""
-    _state["debug"] = debug
+    OPTIONS.debug = debug
     if no_cache:
         os.environ["ESSIZE_CACHE"] = "0"      # this process and the workers it forks
 
@@ -218,26 +225,26 @@ def errors_to_exit(*given: Path | None) -> Iterator[None]:
     try:
         yield
     except OSError as exc:
-        if _state["debug"]:
+        if OPTIONS.debug:
             raise
         names = (exc.filename, exc.filename2, getattr(exc, "essize_path", None))
         mine = any(_given(n if n is None else os.fsdecode(n), given) for n in names)
         err.print(f"[bold red]error:[/] {escape(os_error_message(exc))}")
         raise typer.Exit(2 if mine else 1) from None
     except (ConfigError, ModelError) as exc:
-        if _state["debug"]:
+        if OPTIONS.debug:
             raise
         err.print(f"[bold red]error:[/] {escape(str(exc))}")
         raise typer.Exit(2) from None
     except SolverError as exc:
-        if _state["debug"]:
+        if OPTIONS.debug:
             raise
         err.print(f"[bold red]solver error:[/] {escape(str(exc))}")
         raise typer.Exit(1) from None
     except MemoryError as exc:
         # a study too large for this process (numpy: "Unable to allocate 745. GiB for an
         # array ..."): a message, not a traceback
-        if _state["debug"]:
+        if OPTIONS.debug:
             raise
         detail = f": {exc}" if str(exc) else ""
         err.print(f"[bold red]error:[/] out of memory{escape(detail)} (the study needs more "
@@ -245,7 +252,7 @@ def errors_to_exit(*given: Path | None) -> Iterator[None]:
                   "distances)")
         raise typer.Exit(1) from None
     except EssizeError as exc:  # pragma: no cover - every error has a subclass above
-        if _state["debug"]:
+        if OPTIONS.debug:
             raise
         err.print(f"[bold red]error:[/] {escape(str(exc))}")
         raise typer.Exit(1) from None

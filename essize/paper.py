@@ -96,16 +96,16 @@ def _agrees(rule: str, lo: float, hi: float) -> bool:
     return bool(abs(lo - float(vals[0])) <= 0.1 and abs(hi - float(vals[1])) <= 0.1)
 
 
+_ETA_NOTE = ("unchanged in the paper convention only: multiplying by eta in motoring and "
+             "braking cancels it; physically the share rises with eta (paper-notes 6)")
 TABLE_III_NOTES = {
     "mass_t": ("mass cancels in the share in both conventions; the physical convention "
                "gives ~35.7 % because motoring divides by the efficiencies (paper-notes 6)"),
     "v_max_mps": ("Table III does not say how t_o..t_s change with V_max; with the Table II "
                   "times held fixed the share runs as shown (paper-notes 10)"),
-    "motor_efficiency": ("unchanged in the paper convention only: multiplying by eta in "
-                         "motoring and braking cancels it; physically the share rises with "
-                         "eta (paper-notes 6)"),
+    "motor_efficiency": _ETA_NOTE,
+    "inverter_efficiency": _ETA_NOTE,
 }
-TABLE_III_NOTES["inverter_efficiency"] = TABLE_III_NOTES["motor_efficiency"]
 
 
 def table_iii(study: Study) -> pd.DataFrame:

@@ -4,6 +4,7 @@ every problem with its key path."""
 from __future__ import annotations
 
 import difflib
+from collections.abc import Callable
 
 from essize.config.allocation import budget_problems
 from essize.config.driving import Driving
@@ -13,6 +14,9 @@ from essize.config.study import Study
 from essize.config.supply import Supply
 from essize.config.timetable import Timetable, parse_hhmm
 from essize.errors import MISSING, ConfigError, Problem
+
+#: builds (and validates) the study of one scenario: :func:`essize.config.scenario_study`
+ScenarioBuilder = Callable[[Study, Scenario], Study]
 
 # --------------------------------------------------------------------------------------
 # Consistency checks across keys (each returns every problem with its key path)
@@ -179,9 +183,11 @@ def check_supply(supply: Supply, line: Line | None) -> list[Problem]:
     return problems
 
 
-def check_study(study: Study) -> list[Problem]:
+def check_study(study: Study, scenario_study: ScenarioBuilder) -> list[Problem]:
     """Every cross-key check of a validated study (PyPSA-style consistency checks), then
-    the allocation budget (:mod:`essize.config.allocation`), then each scenario's study."""
+    the allocation budget (:mod:`essize.config.allocation`), then each scenario's study,
+    built by ``scenario_study`` (:func:`essize.config.scenario_study`, which validates it
+    with these checks in turn)."""
     problems: list[Problem] = []
     if study.line is not None:
         problems += check_line(study.line)
@@ -195,7 +201,7 @@ def check_study(study: Study) -> list[Problem]:
     if not problems:   # the figures assume a consistent study (stations in order, ...)
         problems += budget_problems(study)
     if study.scenarios is not None and not problems:
-        problems += check_scenarios(study)
+        problems += check_scenarios(study, scenario_study)
     return problems
 
 
@@ -232,12 +238,9 @@ def _repeats(path: str, names: list[str], suffix: str) -> list[Problem]:
             for k, name in enumerate(names) if names.index(name) != k]
 
 
-def check_scenarios(study: Study) -> list[Problem]:
-    """Unique names, at most 366 days in all, and every scenario a valid study."""
-    # a scenario's study is validated like any study, with these checks: imported here, as
-    # essize.config.overrides needs this module
-    from essize.config.overrides import scenario_study
-
+def check_scenarios(study: Study, scenario_study: ScenarioBuilder) -> list[Problem]:
+    """Unique names, at most 366 days in all, and every scenario a valid study (built by
+    ``scenario_study``, which raises ConfigError for an invalid one)."""
     problems: list[Problem] = []
     scenarios = study.scenarios or []
     if not scenarios:

@@ -9,7 +9,7 @@ from pathlib import Path
 from pydantic import ValidationError
 
 from essize.config.checks import check_study
-from essize.config.overrides import apply_overrides, yaml_limit_overrides
+from essize.config.overrides import apply_overrides, scenario_study, yaml_limit_overrides
 from essize.config.presets import resolve_presets
 from essize.config.reading import read_yaml, yaml_limits
 from essize.config.study import Study
@@ -39,7 +39,7 @@ def validate_study(
     except ValidationError as exc:
         problems = problems_from_validation(exc, lines or {}, set_paths, source)
         raise ConfigError(problems, study=source) from None
-    problems = check_study(study)
+    problems = check_study(study, scenario_study)
     if problems:
         raise ConfigError([_locate(p, lines or {}, set_paths, source) for p in problems],
                           study=source)

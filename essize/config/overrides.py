@@ -221,7 +221,7 @@ def study_with(study: Study, changes: dict[str, Any]) -> Study:
     except ValidationError as exc:
         problems = problems_from_validation(exc, {}, paths, name, set_label="change")
         raise ConfigError(problems, study=name) from None
-    problems = check_study(variant)
+    problems = check_study(variant, scenario_study)
     if problems:
         raise ConfigError(problems, study=name)
     return variant
