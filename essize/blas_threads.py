@@ -3,10 +3,9 @@
 
 The command line spreads its work over the cores itself (:mod:`essize.workers`: the
 network runs and the site programs), and its arrays are small: BLAS and OpenMP threads in
-each process only compete with the pool for the same cores. Measured on the 2-core
-benchmark machine, ``essize size configs/example-metro.yaml`` took 54.1-59.5 s with one
-thread against 65.1-72.4 s with the libraries' defaults (runs alternated). A variable the
-user set is kept.
+each process only compete with the pool for the same cores, so one thread per process is
+the quicker (the sizing of the bundled example on a 2-core machine). A variable the user
+set is kept.
 """
 
 import os

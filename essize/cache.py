@@ -1,7 +1,6 @@
 """An on-disk cache of what a study's network runs start from: its timetable (the driving
 runs of every interstation, the trips and the fleets), which depends only on the study
-and takes longer to compute than to read back (the example's: 0.3 s each load scenario,
-read in a few ms).
+and takes far longer to compute than to read back.
 
 Where: ``$ESSIZE_CACHE_DIR``, else ``$XDG_CACHE_HOME/essize``, else ``~/.cache/essize``.
 ``ESSIZE_CACHE=0`` (or ``essize --no-cache ...``) neither reads nor writes it.
