@@ -6,8 +6,9 @@ The figures and the key that drives each (named in the message, with the figure)
 - service periods (``timetable.periods``) against ``limits.max_periods``;
 - positions of the driving grid: one run per period, direction and interstation, each
   sampled every ``driving.position_step_m`` over the longest interstation; the positions
-  per run (the driving integration steps through them, one after another) against ``limits.max_positions_per_run``, and all runs' (stacked in one array
-  by :func:`essize.driving.drive`, about 200 bytes a position) against
+  per run (the driving integration steps through them, one after another) against
+  ``limits.max_positions_per_run``, and all runs' (stacked in one array by
+  :func:`essize.driving.drive`, about 200 bytes a position) against
   ``limits.max_positions``;
 - time steps of each period's fleet (``steady_state``: one headway, ``day``: the span of the
   periods, at ``timetable.time_step_s``) and of the single run (``run.t_s_s`` at
