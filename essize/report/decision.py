@@ -16,6 +16,8 @@ from essize import fmt
 
 if TYPE_CHECKING:
     from essize.pipeline import RunResult
+    from essize.profiles import ProfileResult
+    from essize.sizing import SizingResult
 
 # --------------------------------------------------------------------------------------
 # the decision in plain words
@@ -47,7 +49,7 @@ def _signed_pct(value: float | None) -> str:
     return "n/a" if text == fmt.MISSING else f"{text} %"
 
 
-def devices(sizing, name: str | None = None) -> list[dict[str, Any]]:
+def devices(sizing: SizingResult, name: str | None = None) -> list[dict[str, Any]]:
     """The devices of one alternative's plan (default: the best), one dict per site that
     invests (E, P or P_inv of at least :data:`INVEST_MIN`): site, technologies (name, E
     [kWh], P [kW] of each ESS technology used), energy_kwh, power_kw, inverter_kw,
@@ -100,7 +102,7 @@ def plan_words(plan: list[dict[str, Any]]) -> str:
     return "; ".join(parts)
 
 
-def _economics_words(sizing) -> str:
+def _economics_words(sizing: SizingResult) -> str:
     sz = sizing.study.sizing
     export = (f", exported energy {_n(sz.export_price_eur_per_kwh, 'price_eur_per_kwh')} "
               f"EUR/kWh" if {"reversible", "both"} & set(sizing.alternatives) else "")
@@ -109,7 +111,7 @@ def _economics_words(sizing) -> str:
             f"{_n(sz.project_life_years, None)} years")
 
 
-def _verification_words(sizing, recommended: bool) -> list[str]:
+def _verification_words(sizing: SizingResult, recommended: bool) -> list[str]:
     """The plan in the network: predicted against simulated, in MWh/yr and EUR/yr."""
     v = sizing.verification
     if v is None:
@@ -247,7 +249,7 @@ _NOT_SIMULATED = ("not simulated in the network (the verification simulates the 
                   "network in the loop)")
 
 
-def simulated_by_alternative(sizing) -> dict[str, dict[str, Any]]:
+def simulated_by_alternative(sizing: SizingResult) -> dict[str, dict[str, Any]]:
     v = sizing.verification or {}
     per = dict(v.get("alternatives") or {})
     if "simulated_net_benefit_eur_per_year" in v:
@@ -255,7 +257,7 @@ def simulated_by_alternative(sizing) -> dict[str, dict[str, Any]]:
     return per
 
 
-def alternatives_table(sizing) -> fmt.Table:
+def alternatives_table(sizing: SizingResult) -> fmt.Table:
     """One row per alternative: recovered energy, capital, annualised cost, saving, net
     benefit, NPV, payback; the simulated recovered energy and net benefit where the
     network simulated the plan."""
@@ -307,7 +309,7 @@ def _drop(t: fmt.Table, heads: set[str]) -> fmt.Table:
                      [n for n in t.notes if not any(h in n for h in heads)], t.title)
 
 
-def plan_table(sizing, name: str | None = None, title: str = "") -> fmt.Table | None:
+def plan_table(sizing: SizingResult, name: str | None = None, title: str = "") -> fmt.Table | None:
     """The devices of one plan (default: the best), one row per site that invests."""
     rows = []
     for d in devices(sizing, name):
@@ -339,7 +341,7 @@ def plan_table(sizing, name: str | None = None, title: str = "") -> fmt.Table | 
     return t
 
 
-def sizes_table(sizing) -> fmt.Table | None:
+def sizes_table(sizing: SizingResult) -> fmt.Table | None:
     """Sizes per alternative and site, the sites with an investment only."""
     frame = sizing.table()
     if frame.empty:
@@ -418,7 +420,7 @@ _PERIOD_REASONS = {"max_substation_load_pct": "the study gives no substation rat
                    "max_substation_1min_load_pct": "the study gives no substation rating"}
 
 
-def period_tables(prof, full: bool = False) -> list[fmt.Table]:
+def period_tables(prof: ProfileResult, full: bool = False) -> list[fmt.Table]:
     """Per scenario: its periods as columns, the quantities as rows (so that a study with
     many periods still fits the page); ``full``: every column of the periods table."""
     frame = prof.periods.drop(columns=["run"])
@@ -435,7 +437,7 @@ def period_tables(prof, full: bool = False) -> list[fmt.Table]:
     return out
 
 
-def energy_balance_table(prof) -> fmt.Table:
+def energy_balance_table(prof: ProfileResult) -> fmt.Table:
     """The energy balance of an average service day [kWh], its residuals in a note."""
     eb = prof.annual.day_balance_kwh
     items = [(k, v) for k, v in eb.items() if not k.startswith("residual")]
@@ -448,7 +450,8 @@ def energy_balance_table(prof) -> fmt.Table:
     return t
 
 
-def surplus_table(prof, sites: list[str] | None = None, title: str = "") -> fmt.Table | None:
+def surplus_table(prof: ProfileResult, sites: list[str] | None = None,
+                  title: str = "") -> fmt.Table | None:
     """Per site (rows; ``sites`` only, if given): the surplus a receptive device would
     absorb per period [kWh/h] (scenarios weighted by their days) and its peak [kW]."""
     summ = prof.site_summary()
@@ -467,7 +470,7 @@ def surplus_table(prof, sites: list[str] | None = None, title: str = "") -> fmt.
     return fmt.format_frame(frame, title=title, labels=labels)
 
 
-def devices_thresholds(sizing, name: str) -> tuple[float, float, float]:
+def devices_thresholds(sizing: SizingResult, name: str) -> tuple[float, float, float]:
     """An alternative's controller thresholds [V]: ESS charge above, ESS discharge below,
     inverter on."""
     from essize.sizing.verification import controller_thresholds

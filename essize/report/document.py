@@ -16,7 +16,7 @@ import sys
 import time
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -42,11 +42,16 @@ from essize.report.decision import (
 )
 from essize.report.terminal import network_frame
 
+if TYPE_CHECKING:
+    import jinja2
+
+    from essize.config import Study
+
 REPORT_FILES = ("report.html", "report.md", "summary.json", "manifest.json",
                 "study.resolved.yaml")
 
 
-def resolved_yaml(study) -> str:
+def resolved_yaml(study: Study) -> str:
     """The study with every default filled in, as YAML (runs again as it is)."""
     data = study.model_dump(mode="json", exclude_none=True)
     return yaml.safe_dump(data, sort_keys=False, allow_unicode=True)
@@ -197,7 +202,7 @@ _TEMPLATES = Path(__file__).parents[1] / "templates"
 KEY_PLOTS = 3      # the first plots of essize.plots.report_plots shown after the decision
 
 
-def _environment():
+def _environment() -> jinja2.Environment:
     import jinja2
 
     return jinja2.Environment(loader=jinja2.FileSystemLoader(_TEMPLATES),
