@@ -57,14 +57,14 @@ def written(result, tmp_path_factory) -> tuple[Path, list[tuple[str, str]], dict
     saved."""
     folder = tmp_path_factory.mktemp("plots")
     problems: dict[str, list[str]] = {}
-    save = plots.save_figure
+    save = plots.style.save_figure
 
     def checked(fig, path, dpi=plots.DPI):
         problems[Path(path).name] = _problems(fig)
         return save(fig, path, dpi)
 
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(plots, "save_figure", checked)
+        mp.setattr(plots.style, "save_figure", checked)
         made = plots.report_plots(result, folder)
     return folder, made, problems
 
@@ -300,10 +300,11 @@ def test_substation_loads_against_their_ratings(result) -> None:
 
 
 def test_labels_along_the_line_step_out_when_close() -> None:
-    assert plots._levels([0.0, 0.05, 0.1, 0.15, 2.0], gap_km=0.2) == [0, 1, 2, 0, 0]
-    assert plots._amount(3.881e-16, 100.0) == "0"
-    assert plots._amount(41_632.4) == "41,632"
-    assert plots._amount(7.34) == "7.3"
+    levels = plots.line_diagram.label_levels([0.0, 0.05, 0.1, 0.15, 2.0], gap_km=0.2)
+    assert levels == [0, 1, 2, 0, 0]
+    assert plots.style.amount(3.881e-16, 100.0) == "0"
+    assert plots.style.amount(41_632.4) == "41,632"
+    assert plots.style.amount(7.34) == "7.3"
 
 
 def test_rolling_peak_wraps_a_periodic_window() -> None:
