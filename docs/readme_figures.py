@@ -1,6 +1,6 @@
-"""Regenerate the command outputs README.md quotes, from the current code.
+"""Regenerate the command outputs that README.md and docs/*.md quote, from the current code.
 
-README.md marks each quoted output as
+A document marks each quoted output as
 
     <!-- figures:NAME -->
     ```
@@ -9,22 +9,25 @@ README.md marks each quoted output as
     ```
     <!-- /figures:NAME -->
 
-and this script runs each command (in-process, through typer's CliRunner, from the
-repository's root, as the README writes it) and rewrites what is between the markers.
-Only deterministic outputs are here, no timings (those are quoted from ``bench/`` output
-with the machine and date beside them). Most take a few seconds; the ``slow`` ones (the
-example's sizing with the network in the loop: 1-3 minutes) are run only with ``--slow``.
+and this script runs each block's command (in-process, through typer's CliRunner, from the
+repository's root, as the document writes it; a command quoted by several blocks runs
+once) and rewrites what is between the markers, in every document that has them. Only
+deterministic outputs are here, no timings (those are in docs/benchmarks.md, which the
+bench/ scripts write). The ``slow`` blocks (the example's sizing with the network in the
+loop) are run only with ``--slow``.
 
-    python docs/readme_figures.py                   # rewrite the fast blocks of README.md
+    python docs/readme_figures.py                   # rewrite the fast blocks of every document
     python docs/readme_figures.py --slow            # ... and the slow ones
     python docs/readme_figures.py --check [--slow]  # exit 1 naming the blocks that differ
 
-An excerpt keeps the table titles, header rows and chosen data rows of the sections it
-names; box-drawing border lines are dropped, and whatever else is left out shows as
-``...``. Tables are as rich draws them on a pipe (150 characters wide, as ``essize`` does
-when its output is not a terminal): the commands are run in a child process whose
-standard output is a pipe, whatever the terminal this script is started from.
-tests/test_readme.py checks that README.md equals what :func:`generate` gives.
+The documents are README.md and every docs/*.md (:func:`documents`); a block's NAME is
+the key of :data:`BLOCKS`, and every block must be quoted somewhere. An excerpt keeps the
+table titles, header rows and chosen data rows of the sections it names; box-drawing border
+lines are dropped, and whatever else is left out shows as ``...``. Tables are as rich draws
+them on a pipe (150 characters wide, as ``essize`` does when its output is not a terminal):
+the commands are run in a child process whose standard output is a pipe, whatever the
+terminal this script is started from. tests/test_readme.py checks that every document
+equals what :func:`generate` gives.
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
+DOCS = ROOT / "docs"
 BORDER = tuple("┏┡└┌├╭╰╞┗")
 MARK = re.compile(r"(<!-- figures:(?P<name>[\w-]+) -->\n)(?P<body>.*?)"
                   r"(<!-- /figures:(?P=name) -->)", re.S)
@@ -59,7 +63,7 @@ class Section:
 
 @dataclass(frozen=True)
 class Block:
-    """A README block: the command (as the README shows it after ``$``), the sections of
+    """A quoted block: the command (as the document shows it after ``$``), the sections of
     its output kept (empty: the whole output) and substitutions (regex, replacement)
     applied to the output (paths of this machine, long lists); ``slow``: run only on
     request (not in the test suite)."""
@@ -73,9 +77,15 @@ class Block:
 
 ROOT_SUB = (re.escape(str(ROOT)) + r"/(?:configs/)?", ".../")
 
+PAPER = "essize paper"
+PROFILE = "essize profile configs/example-metro.yaml"
+SIZE = "essize size configs/example-metro.yaml"
+
+# the blocks, by the document that quotes them (a document may quote any of them)
 BLOCKS: dict[str, Block] = {
+    # docs/cli.md: each command's output
     "regen": Block("essize regen"),
-    "paper": Block("essize paper", (
+    "paper": Block(PAPER, (
         Section(r"^Fig\. 6 on the Section IV circuit", (
             r"powering: energy at the pantograph", r"braking: energy at the pantograph",
             r"lowest train voltage", r"energy burnt in the braking resistor")),)),
@@ -83,7 +93,7 @@ BLOCKS: dict[str, Block] = {
         Section(r"^Service periods", (r"^│ early ", r"^│ am-peak ")),
         Section(r"^Interstations, am-peak", ()),
         Section(r"^Stations, am-peak", (r"^│ Mill Lane ",)))),
-    "profile-example": Block("essize profile configs/example-metro.yaml", (
+    "profile-example": Block(PROFILE, (
         Section(r"^Network per period \(per hour of service\): scenario weekday$"),
         Section(r"^Network per period \(per hour of service\): scenario SS5 outage$",
                 (r"^│ curtailed traction ", r"^│ lowest train voltage ")),
@@ -92,19 +102,35 @@ BLOCKS: dict[str, Block] = {
         Section(r"^warning: supply\.regen_max_voltage_v"),
         Section(r"^Network over the single run")),
         subs=((r"(no-load voltage of supply\.substations\.0 \([^)]*\)),.*", r"\1, ..."),)),
-    "size-example": Block("essize size configs/example-metro.yaml", (
+    "size-example": Block(SIZE, (
         Section(r"^Alternatives \(best"),
         Section(r"^Sizes per alternative and site", (r"^│ reversible ",)),
-        # the verification's rows as the table had them (a quantity per row) and as the
-        # table of issue #12 has them (Quantity, Unit, Predicted, Simulated, Difference)
-        Section(r"^Verification in the network", (r"predicted by the optimisation",
-                                                  r"simulated: fall in substation energy",
-                                                  r"^│ Recovered \(fall", r"^│ Net benefit ")),
-        Section(r"^difference simulated vs predicted", exclude=(r"^solver ",)),
+        Section(r"^Verification in the network", (r"^│ Recovered \(fall", r"^│ Net benefit ")),
         Section(r"^Sized with the network in the loop", exclude=(r"^solver ",))), slow=True),
+    "evaluate": Block("essize evaluate configs/example-metro.yaml docs/examples/vendor-offer.yaml",
+                      (Section(r"^Plan vendor-offer in the network", (
+                          r"^│ capital ", r"^│ annual saving", r"^│ net annual benefit ",
+                          r"^│ recovered: ", r"^│ returned by inverters ",
+                          r"^│ fall in burnt energy ", r"^│ saved by bonding ",
+                          r"^│ simple payback ")),)),
     "bad-input": Block("essize regen --set train.mass_t=-1 --set train.mass_tt=3",
                        subs=(ROOT_SUB, (r"expected one of: .*", "expected one of: ...")),
                        exit_code=2),
+    # docs/validation.md: the checks' figures
+    "paper-table-iii": Block(PAPER, (
+        Section(r"^Table III: regenerated share"),
+        Section(r"^Published claims"))),
+    "regen-closed-form": Block("essize regen", (Section(r"^numeric vs closed form"),)),
+    "profile-balance": Block(PROFILE, (
+        Section(r"^Energy balance over an average service day", (r"^│ residual, ",)),)),
+    "profile-voltages": Block(PROFILE, (
+        Section(r"^Network per period \(per hour of service\): scenario weekday$",
+                (r"^│ curtailed traction ", r"^│ lowest train voltage ")),
+        Section(r"^Network per period \(per hour of service\): scenario SS5 outage$",
+                (r"^│ curtailed traction ", r"^│ lowest train voltage ")))),
+    "size-verification": Block(SIZE, (
+        Section(r"^Verification in the network"),
+        Section(r"^Sized with the network in the loop", exclude=(r"^solver ",))), slow=True),
 }
 
 
@@ -153,9 +179,18 @@ def excerpt(output: str, sections: tuple[Section, ...]) -> str:
     return "\n".join(kept)
 
 
+def documents() -> list[Path]:
+    """The documents whose blocks this script writes: README.md and every docs/*.md."""
+    return [README, *sorted(DOCS.glob("*.md"))]
+
+
+def _name(path: Path) -> str:
+    return path.relative_to(ROOT).as_posix()
+
+
 def _run_all(slow: bool) -> dict[str, str]:
     """Every block's text (the slow ones too if ``slow``), run in this process (whose
-    stdout must not be a terminal)."""
+    stdout must not be a terminal); a command quoted by several blocks runs once."""
     sys.path.insert(0, str(ROOT))
     os.chdir(ROOT)
     import shlex
@@ -165,15 +200,18 @@ def _run_all(slow: bool) -> dict[str, str]:
     from essize.cli import app
 
     runner = CliRunner()
+    outputs: dict[str, str] = {}
     texts = {}
     for name, block in BLOCKS.items():
         if block.slow and not slow:
             continue
-        res = runner.invoke(app, shlex.split(block.command)[1:])
-        if res.exit_code != block.exit_code:
-            raise SystemExit(f"{block.command}: exit {res.exit_code}, expected "
-                             f"{block.exit_code}\n{res.output}")
-        out = res.output
+        if block.command not in outputs:
+            res = runner.invoke(app, shlex.split(block.command)[1:])
+            if res.exit_code != block.exit_code:
+                raise SystemExit(f"{block.command}: exit {res.exit_code}, expected "
+                                 f"{block.exit_code}\n{res.output}")
+            outputs[block.command] = res.output
+        out = outputs[block.command]
         for pattern, repl in block.subs:
             out = re.sub(pattern, repl, out)
         texts[name] = f"```\n$ {block.command}\n{excerpt(out, block.sections)}\n```\n"
@@ -181,9 +219,9 @@ def _run_all(slow: bool) -> dict[str, str]:
 
 
 def generate(slow: bool = False) -> dict[str, str]:
-    """The text of every marked block (name -> fenced block; the slow ones only if
-    ``slow``), from a child process whose standard output is a pipe (so rich draws the
-    tables as on a pipe)."""
+    """The text of every block (name -> fenced block; the slow ones only if ``slow``),
+    from a child process whose standard output is a pipe (so rich draws the tables as on
+    a pipe)."""
     env = {k: v for k, v in os.environ.items()
            if k not in ("FORCE_COLOR", "COLUMNS", "TTY_COMPATIBLE", "TTY_INTERACTIVE")}
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
@@ -197,8 +235,32 @@ def generate(slow: bool = False) -> dict[str, str]:
 
 
 def marked_blocks(text: str) -> dict[str, str]:
-    """The marked blocks of a README text (name -> text between the markers)."""
+    """The marked blocks of a document's text (name -> text between the markers)."""
     return {m.group("name"): m.group("body") for m in MARK.finditer(text)}
+
+
+def quoted() -> dict[Path, dict[str, str]]:
+    """Every document's marked blocks (only the documents that have some)."""
+    found = {path: marked_blocks(path.read_text(encoding="utf-8")) for path in documents()}
+    return {path: blocks for path, blocks in found.items() if blocks}
+
+
+def problems(made: dict[str, str]) -> list[str]:
+    """What is wrong with the documents' blocks against ``made`` (from :func:`generate`):
+    markers this script does not know, blocks no document quotes, and quoted blocks that
+    differ from ``made`` (blocks missing from ``made``, e.g. slow ones, are not compared)."""
+    out = []
+    have = quoted()
+    seen = set()
+    for path, blocks in have.items():
+        seen |= set(blocks)
+        for name in sorted(set(blocks) - set(BLOCKS)):
+            out.append(f"{_name(path)} has a marker this script does not know: {name}")
+        for name in sorted(n for n in blocks if n in made and blocks[n] != made[n]):
+            out.append(f"{_name(path)} block {name} differs from the current output")
+    for name in sorted(set(BLOCKS) - seen):
+        out.append(f"no document quotes the block {name}")
+    return out
 
 
 def rewrite(text: str, blocks: dict[str, str]) -> str:
@@ -216,25 +278,27 @@ def main(argv: list[str]) -> int:
     if set(argv) - {"--check", "--slow"}:
         print(__doc__)
         return 2
-    text = README.read_text(encoding="utf-8")
-    have = marked_blocks(text)
-    missing = sorted(set(BLOCKS) - set(have))
-    unknown = sorted(set(have) - set(BLOCKS))
-    if unknown:
-        print(f"README.md has markers this script does not know: {unknown}", file=sys.stderr)
-        return 1
-    blocks = generate(slow)
-    differ = sorted(n for n in blocks if n in have and have[n] != blocks[n])
+    made = generate(slow)
+    found = problems(made)
     if check:
-        for name in missing:
-            print(f"README.md has no block {name}", file=sys.stderr)
-        for name in differ:
-            print(f"README.md block {name} differs from the current output", file=sys.stderr)
-        return 1 if differ or missing else 0
-    README.write_text(rewrite(text, blocks), encoding="utf-8")
-    print(f"README.md: {len(differ)} of {len(have)} blocks rewritten" + (
-        f"; no markers for {missing}" if missing else "") + (
-        "" if slow else "; slow blocks left as they were (--slow runs them)"))
+        for problem in found:
+            print(problem, file=sys.stderr)
+        return 1 if found else 0
+    unknown = [p for p in found if "does not know" in p]
+    if unknown:
+        print("\n".join(unknown), file=sys.stderr)
+        return 1
+    for path, blocks in quoted().items():
+        text = path.read_text(encoding="utf-8")
+        differ = sorted(n for n in blocks if n in made and blocks[n] != made[n])
+        if differ:
+            path.write_text(rewrite(text, made), encoding="utf-8")
+        print(f"{_name(path)}: {len(differ)} of {len(blocks)} blocks rewritten")
+    for problem in found:
+        if problem.startswith("no document"):
+            print(problem, file=sys.stderr)
+    if not slow:
+        print("slow blocks left as they were (--slow runs them)")
     return 0
 
 
