@@ -22,14 +22,15 @@ threshold of 800 V (it cycles: it empties and refills in most windows, the hard 
 
 Aims: the network with one ESS within 1.3x the time of the network without (issue #15,
 item 3; 1.5x in the network-consistent sizing issue, item 7), the state of charge cyclic
-over every steady-state window. BLAS is pinned to one thread.
+over every steady-state window. BLAS is pinned to one thread. Each figure is recorded in
+docs/benchmarks.md.
 """
 
 from __future__ import annotations
 
 import os
 
-from common import ROOT, best_of, machine, pin_one_thread
+from common import ROOT, best_of, machine, pin_one_thread, record
 
 pin_one_thread()
 os.environ["ESSIZE_WORKERS"] = "1"
@@ -81,6 +82,9 @@ def main() -> None:
     p_plain = time.perf_counter() - t0
     print(f"without storage: network ({len(runs)} runs) {t_plain:.2f} s, profile "
           f"{p_plain:.2f} s")
+    record("storage", f"{len(runs)} windows without storage: network, best of {REPEATS}",
+           f"{t_plain:.2f}", "s")
+    record("storage", f"{len(runs)} windows without storage: profile", f"{p_plain:.2f}", "s")
     for label, discharge_v in (("the sizing's thresholds", None),
                                ("discharging below 800 V", 800.0)):
         stored = with_ess(plain, discharge_v)
@@ -98,6 +102,15 @@ def main() -> None:
         print(f"  cyclic state of charge: largest |end - start| over the "
               f"{sum(r.periodic for r in runs_ess.values())} steady-state windows "
               f"{_largest_gain(runs_ess):.1e} of the capacity")
+        what = f"one ESS {'at ' if label.startswith('the ') else ''}{label}"
+        record("storage", f"{what}: network", f"{t_ess:.2f}", "s",
+               f"{t_ess / t_plain:.2f}x without storage (aim 1.3x)")
+        record("storage", f"{what}: profile", f"{p_ess:.2f}", "s",
+               f"{p_ess / p_plain:.2f}x without storage")
+        record("storage", f"{what}: steps solved per window step", f"{solved / steps:.2f}", "-")
+        record("storage", f"{what}: charged over the windows", f"{charged:.1f}", "kWh")
+        record("storage", f"{what}: largest |end - start| of the state of charge",
+               _largest_gain(runs_ess), "of the capacity")
     several_case(plain, t_plain)
     day_case()
 
@@ -136,6 +149,8 @@ def several_case(plain, t_plain: float) -> None:
         print(f"{n:2d} ESS of 200 kW / 2 kWh: network {t_n:.2f} s = {t_n / t_plain:.2f}x "
               f"the network without; cyclic |end - start| at most "
               f"{_largest_gain(runs):.1e} of the capacity")
+        record("storage", f"{n:2d} ESS of 200 kW / 2 kWh: network", f"{t_n:.2f}", "s",
+               f"{t_n / t_plain:.2f}x without storage")
 
 
 def day_case() -> None:
@@ -158,13 +173,22 @@ def day_case() -> None:
             eb = res.energy_balance(fleet.dt_s)
             print(f"  the day with the ESS: charged {eb['ess_charge_kwh']:.1f} kWh, "
                   f"residual {eb['residual_relative']:.1e}")
+            record("storage", "service day with one 1 MW ESS: charged",
+                   f"{eb['ess_charge_kwh']:,.0f}", "kWh")
+            record("storage", "service day with one 1 MW ESS: energy balance residual",
+                   eb["residual_relative"], "-")
     print(f"a service day ({len(fleet.t_s):,} steps): without storage {out['without']:.2f} s, "
           f"with one ESS (discharging below 800 V) {out['with']:.2f} s = "
           f"{out['with'] / out['without']:.2f}x (aim 1.3x; best of {DAY_REPEATS} each)")
+    record("storage", "service day without storage", f"{out['without']:.2f}", "s")
+    record("storage", "service day with one 1 MW ESS", f"{out['with']:.2f}", "s",
+           f"{out['with'] / out['without']:.2f}x without storage (aim 1.3x)")
     four = network.NetworkModel.from_study(with_several(plain, 4, candidate_sites(plain)))
     t4, _ = best_of(lambda: network.solve(four, fleet.km, track, p, dt_s=fleet.dt_s,
                                           t_s=fleet.t_s), DAY_REPEATS)
     print(f"  with 4 ESS of 200 kW / 2 kWh: {t4:.2f} s = {t4 / out['without']:.2f}x")
+    record("storage", "service day with 4 ESS of 200 kW / 2 kWh", f"{t4:.2f}", "s",
+           f"{t4 / out['without']:.2f}x without storage")
 
 
 if __name__ == "__main__":
