@@ -41,7 +41,7 @@ from essize import network  # noqa: E402
 from essize.config import load_study, study_with  # noqa: E402
 from essize.profiles import candidate_sites, profile, timetable_cached  # noqa: E402
 from essize.sizing import controller_thresholds  # noqa: E402
-from essize.sizing.coupling import simulate_runs  # noqa: E402
+from essize.sizing.probe import simulate_runs  # noqa: E402
 
 REPEATS = 5
 DAY_REPEATS = 3

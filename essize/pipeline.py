@@ -10,11 +10,17 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from essize.config import Study
 from essize.errors import MISSING, ConfigError, Problem
 from essize.progress import ProgressLike, as_progress
+
+if TYPE_CHECKING:
+    from essize.profiles import ProfileResult
+    from essize.regen import RegenResult
+    from essize.sizing.study import SizingResult
+    from essize.timetable import TimetableResult
 
 
 @dataclass(frozen=True)
@@ -22,10 +28,10 @@ class RunResult:
     """Every stage of one study (``sizing`` is None for a study without a sizing block)."""
 
     study: Study
-    timetable: Any = field(repr=False)
-    profiles: Any = field(repr=False)
-    sizing: Any = field(repr=False)
-    regen: Any = field(repr=False, default=None)
+    timetable: TimetableResult = field(repr=False)
+    profiles: ProfileResult = field(repr=False)
+    sizing: SizingResult | None = field(repr=False)
+    regen: RegenResult | None = field(repr=False, default=None)
     elapsed_s: float = 0.0
 
     def key_results(self) -> dict[str, Any]:
@@ -43,7 +49,7 @@ def run_study(study: Study, *, solver: str = "CLARABEL", verify: bool = True,
     network-consistent alternative's iterations, the verification."""
     from essize.profiles import profile_cached, timetable_cached
     from essize.regen import regen
-    from essize.sizing import _sites, size
+    from essize.sizing import size, sizing_sites
 
     p = as_progress(progress)
     missing = [b for b in ("line", "timetable", "supply") if getattr(study, b) is None]
@@ -55,7 +61,7 @@ def run_study(study: Study, *, solver: str = "CLARABEL", verify: bool = True,
     run = regen(study) if study.run is not None else None
     p.stage("timetable and fleets")
     tt = timetable_cached(study)
-    sites = _sites(study)[0] if study.sizing is not None else None
+    sites = sizing_sites(study).attribution if study.sizing is not None else None
     prof = profile_cached(study, sites, tt=tt if not study.scenarios else None, progress=p)
     sized = None
     if study.sizing is not None:

@@ -13,13 +13,13 @@ ess: [{site: Mill Lane, technology: supercapacitor, energy_kwh: 3.3, power_kw: 8
 ```
 
 Thresholds are optional: the sizing's controller defaults
-(:func:`essize.sizing.controller_thresholds`) apply. :func:`evaluate` puts the plan in the
-study's network (every load scenario and period), and values what changes against the
-network without it, at the substations' AC side: energy drawn from the grid (at the
-energy price) and returned by inverters (at the export price), with the plan's capital,
-its annualised cost (the sizing's cost model: capital recovery, replacement at calendar or
-cycle life from the *simulated* discharge, O&M) and the resulting net annual benefit, NPV
-and payback, in the keys of ``essize size``. With a demand charge, the fall in each
+(:func:`essize.sizing.thresholds.controller_thresholds`) apply. :func:`evaluate` puts the
+plan in the study's network (every load scenario and period), and values what changes
+against the network without it, at the substations' AC side: energy drawn from the grid
+(at the energy price) and returned by inverters (at the export price), with the plan's
+capital, its annualised cost (the sizing's cost model: capital recovery, replacement at
+calendar or cycle life from the *simulated* discharge, O&M) and the resulting net annual
+benefit, NPV and payback, in the keys of ``essize size``. With a demand charge, the fall in each
 substation's metered peak (the highest mean over ``sizing.demand_interval_min``, 15 min by
 default, of its AC power) is valued too, signed (a peak the plan raises costs).
 """
@@ -42,11 +42,15 @@ from essize.config import (
     study_with,
 )
 from essize.errors import MISSING, ConfigError, Problem
-from essize.profiles import ProfileResult
+from essize.profiles import ProfileResult, candidate_sites, profile_cached
 from essize.progress import ProgressLike, prefixed
+from essize.sizing.economics import Economics
+from essize.sizing.thresholds import controller_thresholds
 
 if TYPE_CHECKING:
     import pandas as pd
+
+    from essize.sizing.alternative import AlternativeResult
 
 Positive = Annotated[float, Field(gt=0.0)]
 
@@ -172,8 +176,6 @@ def study_with_plan(study: Study, plan: Plan) -> Study:
     substation, each site's ESS as one device (technologies at one site share a converter
     and a controller: their energies and powers add, their efficiencies and state-of-charge
     window are weighted by energy; it starts a window empty, at its soc_min)."""
-    from essize.sizing import controller_thresholds
-
     charge, discharge, on_v = controller_thresholds(study)
     techs = {t.name: t for t in study.sizing.technologies}
     subs = [s.model_dump(exclude_none=True) for s in study.supply.substations]
@@ -203,14 +205,11 @@ def study_with_plan(study: Study, plan: Plan) -> Study:
                               "sizing": None})
 
 
-def plan_of(study: Study, alternative: Any) -> Plan:
+def plan_of(study: Study, alternative: AlternativeResult) -> Plan:
     """The plan of a sizing alternative (:class:`essize.sizing.AlternativeResult`): every
     technology with energy at a site, every inverter, at the alternative's thresholds
     (chosen by the network-consistent sizing) or the sizing's defaults."""
-    from essize.sizing import controller_thresholds
-
-    charge, discharge, on_v = (getattr(alternative, "thresholds", None)
-                               or controller_thresholds(study))
+    charge, discharge, on_v = alternative.thresholds or controller_thresholds(study)
     stations = {s.name for s in study.line.stations}
     inverters, ess = [], []
     for site, sol in alternative.sites.items():
@@ -351,9 +350,6 @@ def evaluate(study: Study, plan: Plan, baseline: ProfileResult | None = None,
     (:func:`essize.network.simulate_fleet`), the figures equal to a simulation afresh to
     the solver's tolerance (the network with ``near`` is simulated afresh, or reused
     from this process's cache)."""
-    from essize.profiles import candidate_sites, profile_cached
-    from essize.sizing import Economics
-
     problems = check_plan(study, plan)
     if problems:
         raise ConfigError(problems, study=study.name or "<study>")

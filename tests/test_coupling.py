@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from essize.config import validate_study
 from essize.plans import EssPlan, InverterPlan, Plan, evaluate, plan_of, plan_yaml
 from essize.sizing import search
-from essize.sizing.coupling import (
+from essize.sizing.probe import (
     ALPHA_RANGE,
     MIN_PROBE_KW,
     probe_study,
@@ -104,10 +104,9 @@ def test_the_chosen_plan_is_predicted_as_built(line, sized, monkeypatch) -> None
 
     monkeypatch.setattr(coupling, "probe_study", recording)
     from essize.profiles import profile_cached
-    from essize.sizing import controller_thresholds
-    from essize.sizing.study import _sites
+    from essize.sizing import controller_thresholds, sizing_sites
 
-    sites, _, _ = _sites(line)
+    sites, _, _ = sizing_sites(line)
     base = profile_cached(line, sites)
     ev = evaluate(line, plan_of(line, alt), base)
     labels = {"B": (None, "B"), "S1": ("S1", None), "S2": ("S2", None)}  # the line's sites
@@ -245,7 +244,7 @@ def test_the_local_search_takes_what_a_trial_gains(line, sized, monkeypatch) -> 
     import dataclasses
 
     from essize.plans import evaluate as ev_plan
-    from essize.sizing.coupling import Coupled
+    from essize.sizing.trials import Coupled
 
     alt = sized.alternatives["ess"]
     chosen = ev_plan(line, plan_of(line, alt)).net_benefit_eur_per_year
@@ -283,7 +282,7 @@ def test_a_search_stopped_by_its_cap_says_so(line, sized, monkeypatch) -> None:
     import dataclasses
 
     from essize.plans import evaluate as ev_plan
-    from essize.sizing.coupling import Coupled
+    from essize.sizing.trials import Coupled
 
     alt = sized.alternatives["ess"]
     sol = alt.sites["B"]
@@ -480,12 +479,11 @@ def test_alternatives_outside_the_loop_solved_beside_it_are_the_nearest_site_one
 
 def test_a_loaded_inverter_program_equals_one_built_for_its_data() -> None:
     """The coupling loop's inverter programs are built once per site and capacity, and
-    each probe's data loaded into them (essize.sizing.program._loaded): solved for a
+    each probe's data loaded into them (essize.sizing.cache.ProgramCache.loaded): solved for a
     second data set (fewer surplus steps than the first, in the same capacity), the
     loaded program gives the sizes and flows of a program built for those data; data
     beyond its capacity are refused."""
-    from essize.sizing import Bounds, SiteData, SiteProgram
-    from essize.sizing.program import _LOADED, _loaded
+    from essize.sizing import Bounds, ProgramCache, SiteData, SiteProgram
     from tests.test_sizing import econ, tech
 
     rng = np.random.default_rng(5)
@@ -503,12 +501,12 @@ def test_a_loaded_inverter_program_equals_one_built_for_its_data() -> None:
     e = econ([t], price=0.1, export=0.08, a_inv=120.0, eta_inv=0.97)
     zero = np.zeros(1)
     region = Bounds(zero, zero, zero, zero, 150.0, 700.0)
-    _LOADED.clear()
+    cache = ProgramCache()
     first, second = site(30), site(26)
-    program = _loaded(first, (t,), False)
+    program = cache.loaded(first, (t,), False)
     assert program.capacity >= 30
     program.solve(e, False, True, bounds=region)
-    assert _loaded(second, (t,), False) is program            # the same, data loaded
+    assert cache.loaded(second, (t,), False) is program        # the same, data loaded
     loaded = program.solve(e, False, True, bounds=region)
     built = SiteProgram(second, (t,), False, devices=(False, True)).solve(
         e, False, True, bounds=region)
@@ -518,4 +516,3 @@ def test_a_loaded_inverter_program_equals_one_built_for_its_data() -> None:
         assert getattr(loaded, name) == pytest.approx(getattr(built, name), rel=1e-6), name
     with pytest.raises(ValueError, match="do not fit"):
         program.load(site(program.capacity + 1))
-    _LOADED.clear()

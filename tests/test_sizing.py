@@ -24,7 +24,7 @@ from hypothesis import strategies as st
 from essize import session
 from essize.config import Technology, study_with
 from essize.sizing import Economics, SiteData, SiteProgram, crf
-from essize.sizing.program import screened
+from essize.sizing.screen import screened
 
 RTOL = 1e-6      # interior-point optimum against a closed form or a simplex optimum
 W = 1e5          # window repetitions a year
@@ -183,7 +183,7 @@ def test_metering_intervals_of_a_day_and_of_a_repeating_window() -> None:
     """Intervals of 4 steps start every step (4 // INTERVAL_PHASES): a day of 6 steps has
     3 (the last ends at its end), a repeating window of 6 has 6 (they wrap); a window
     shorter than an interval is its own mean."""
-    from essize.sizing.program import INTERVAL_PHASES, interval_matrix
+    from essize.sizing.windows import INTERVAL_PHASES, interval_matrix
 
     assert INTERVAL_PHASES == 4
     p = np.arange(1.0, 7.0)
@@ -483,9 +483,9 @@ def test_verification_of_the_inverter_plan_on_the_example_line(metro_sizing) -> 
 
 
 def _sites_of(result):
-    from essize.sizing import _sites
+    from essize.sizing import sizing_sites
 
-    return _sites(result.study)[0]
+    return sizing_sites(result.study).attribution
 
 
 def test_alternatives_report_and_best(metro_sizing) -> None:
@@ -644,7 +644,7 @@ def test_storage_that_accumulates_over_many_pulses_equals_linprog() -> None:
 
 
 # --------------------------------------------------------------------------------------
-# the screen: no ESS pays, proved by a small relaxation (essize.sizing.program.screened)
+# the screen: no ESS pays, proved by a small relaxation (essize.sizing.screen.screened)
 
 
 def _screen(data, techs, e, charge=False):
@@ -713,22 +713,22 @@ def test_a_screened_site_builds_no_program(monkeypatch) -> None:
     """solve_cached: where the screen proves nothing pays, no program is built (that is
     the time it saves), and the solution is the screen's; where it cannot, the program
     is built and solved."""
-    import essize.sizing.program as program
+    from essize.sizing.cache import ProgramCache, solve_cached
 
     t = tech()
     key = ("screen-test", None)
     dear = econ([t], {"t": 1.0}, {"t": 1e6})
-    monkeypatch.setattr(program, "_PROGRAMS", program.OrderedDict())
-    sol, build_s = program.solve_cached(pulse(), key, "ess", ("A",), (t,), False, dear,
-                                        True, False, "CLARABEL", "test")
+    cache = ProgramCache()
+    sol, build_s = solve_cached(pulse(), key, "ess", ("A",), (t,), False, dear,
+                                True, False, "CLARABEL", "test", cache=cache)
     assert sol.power_kw[0] == 0.0
     assert build_s == 0.0
-    assert not program._PROGRAMS
+    assert not cache.compiled
     cheap = econ([t], {"t": 1.0}, {"t": 1.0})
-    sol, _ = program.solve_cached(pulse(), key, "ess", ("A",), (t,), False, cheap,
-                                  True, False, "CLARABEL", "test")
+    sol, _ = solve_cached(pulse(), key, "ess", ("A",), (t,), False, cheap,
+                          True, False, "CLARABEL", "test", cache=cache)
     assert sol.power_kw[0] == pytest.approx(S_KW, rel=RTOL)
-    assert len(program._PROGRAMS) == 1
+    assert len(cache.compiled) == 1
 
 
 def test_a_sweep_over_prices_re_solves_the_compiled_programs(monkeypatch) -> None:
@@ -740,14 +740,15 @@ def test_a_sweep_over_prices_re_solves_the_compiled_programs(monkeypatch) -> Non
     monkeypatch.setenv("ESSIZE_WORKERS", "1")
     study = small_line(0.3, -10.0)
     first = sizing.size(study, verify=False)
-    programs = dict(sizing._PROGRAMS)
+    programs = dict(sizing.current_programs().compiled)
     assert programs
     dearer = study_with(study, {"sizing.energy_price_eur_per_kwh": 0.25,
                                 "sizing.technologies.0.charge_efficiency": 0.9})
     reused = sizing.size(dearer, verify=False)
     assert reused.profiles.runs is first.profiles.runs                # no new simulation
-    assert all(sizing._PROGRAMS[k] is p for k, p in programs.items())   # no new build
-    sizing._PROGRAMS.clear()
+    kept = sizing.current_programs().compiled
+    assert all(kept[k] is p for k, p in programs.items())                 # no new build
+    sizing.current_programs().clear()
     session.current().profiles.clear()
     fresh = sizing.size(dearer, verify=False)
     a, b = reused.alternatives["ess"].sites["B"], fresh.alternatives["ess"].sites["B"]

@@ -55,7 +55,7 @@ def devices(sizing: SizingResult, name: str | None = None) -> list[dict[str, Any
     [kWh], P [kW] of each ESS technology used), energy_kwh, power_kw, inverter_kw,
     recovered_mwh_per_year, capital_eur, annual_saving_eur; and the alternative's
     thresholds [V] (ess_charge_above_v, ess_discharge_below_v, inverter_on_voltage_v)."""
-    from essize.sizing.verification import controller_thresholds
+    from essize.sizing.thresholds import controller_thresholds
 
     alt = sizing.alternatives[name or sizing.best]
     charge, discharge, on_v = alt.thresholds or controller_thresholds(sizing.study)
@@ -473,7 +473,7 @@ def surplus_table(prof: ProfileResult, sites: list[str] | None = None,
 def devices_thresholds(sizing: SizingResult, name: str) -> tuple[float, float, float]:
     """An alternative's controller thresholds [V]: ESS charge above, ESS discharge below,
     inverter on."""
-    from essize.sizing.verification import controller_thresholds
+    from essize.sizing.thresholds import controller_thresholds
 
     alt = sizing.alternatives[name]
     return alt.thresholds or controller_thresholds(sizing.study)

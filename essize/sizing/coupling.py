@@ -14,8 +14,8 @@ Optimization", 2nd ed., Springer 2006, ch. 4 and 18):
 
 1. **Probe.** The current plan, with every candidate site i of the alternative given
    ``rho`` x S_i more power (S_i: the site's own device, at least ``MIN_PROBE_KW``,
-   :func:`site_scales`) and every ESS ``rho`` x S_E,i more energy (S_E,i = S_i x
-   ``PROBE_SECONDS``; the first technology's
+   :func:`~essize.sizing.probe.site_scales`) and every ESS ``rho`` x S_E,i more energy
+   (S_E,i = S_i x ``PROBE_SECONDS``; the first technology's
    state-of-charge window, the state of charge cyclic as built), is simulated in every
    load scenario and period at the plan's controller thresholds. Per step t and site i it
    gives what the site absorbs, a_it (inverter intake, ESS charge) and discharges, g_it:
@@ -27,9 +27,10 @@ Optimization", 2nd ed., Springer 2006, ch. 4 and 18):
    22 % below their prediction in energy, 58 % in net benefit.)
 2. **Values.** Against the network without devices, each step's fall in energy drawn
    from the grid at the substations' AC side, dD_t, is shared among the step's flows:
-   dD_t = alpha_t sum_i a_it + delta_t sum_i g_it (:func:`step_factors`). A kWh absorbed
-   from a braking train that would have burnt it changes nothing drawn (alpha = 0, its
-   value is in the discharge or the export); one taken from a powering train is drawn
+   dD_t = alpha_t sum_i a_it + delta_t sum_i g_it
+   (:func:`~essize.sizing.probe.step_factors`). A kWh absorbed from a braking train that
+   would have burnt it changes nothing drawn (alpha = 0, its value is in the discharge or
+   the export); one taken from a powering train is drawn
    again by the substations (alpha < 0); a kWh discharged saves delta (> 1 where it
    also lowers the losses). An inverter's export reaches the AC side after its
    efficiency, exactly.
@@ -92,30 +93,52 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from essize.config import Study, scenario_study, study_with
+from essize.config import Study
 from essize.errors import ConvergenceError, SolverError
-from essize.network import NetworkModel, NetworkRun, simulate_fleet
-from essize.profiles import ProfileResult, timetable_cached
-from essize.progress import NO_PROGRESS, as_progress
-from essize.sizing.joint import MeterWindow, meter_window, solve_joint
-from essize.timetable import run_fleet
-from essize.workers import RUN_POOL_MIN_WORK, map_runs
+from essize.plans import PlanEvaluation, bonded_study, evaluate, plan_of
+from essize.profiles import ProfileResult, profile_cached
+from essize.progress import NO_PROGRESS, Progress, ProgressLike, as_progress
+from essize.sizing.alternative import AlternativeResult
+from essize.sizing.cache import solve_site
+from essize.sizing.economics import Economics
+from essize.sizing.joint import MeterWindow, solve_joint
+from essize.sizing.probe import (
+    MIN_PROBE_KW,
+    PROBE_SECONDS,
+    Labels,
+    probe_study,
+    probe_windows,
+    simulate_runs,
+    site_scales,
+)
+from essize.sizing.program import Bounds, SiteProgram
+from essize.sizing.search import SEARCH_ROUNDS, local_search
+from essize.sizing.solution import SiteSolution, no_investment
+from essize.sizing.thresholds import (
+    THRESHOLD_STEP,
+    controller_thresholds,
+    threshold_range,
+    threshold_trials,
+)
+from essize.sizing.trials import (
+    GAIN_TOL,
+    GAIN_TOL_EUR,
+    Coupled,
+    Iteration,
+    evaluate_or_none,
+)
+from essize.sizing.windows import SiteData
+from essize.workers import map_runs
 
-PROBE_ENERGY_KWH = 1e5     # an unlimited probe's storage (probe_study without energies) [kWh]
-MIN_PROBE_KW = 200.0       # the least probe power at a site [kW]
-PROBE_SECONDS = 30.0       # the energy step of the probe and trust region: S_E = S x this [s]
 MAX_ITERATIONS = 8
 AGREE_PCT = 3.0            # predicted and simulated agree within this [%]
 CHOOSE_PCT = 1.0           # an agreeing plan this close to the best simulated one wins [%]
-GAIN_TOL = 0.002           # a step the model says gains less than this share is none [-]
-GAIN_TOL_EUR = 50.0        # ... or less than this [EUR/yr]
 FIXED_TOL = 1e-6           # capacities held "fixed" within this share (solver round-off)
-THRESHOLD_STEP = 0.1       # a threshold's move, of the span from U_0 to U_max [-]
 THRESHOLD_ROUNDS = 2       # moves of the thresholds at most
 THRESHOLD_ITERATIONS = 3   # steps of the sizes again at moved thresholds
 # ... from this trust-region radius: the sizes are polished already, so the steps are
@@ -127,229 +150,16 @@ THRESHOLD_RHO = 1.0 / 32.0
 # net benefit within 0.4, 1.9 and 2.3 % of the simulation for ESS, 1.8, 0.4 and 0.05 % for
 # both; energy within 0.4 % for all)
 PREDICT_RHO = 1.0 / 128.0
-FLOW_EPS_W = 10.0          # flows below this are no flow [W]
-# the values one step's flows can take [-]: outside, the share of dD is round-off of
-# steps where absorption and discharge meet
-ALPHA_RANGE = (-1.5, 0.5)
-DELTA_RANGE = (0.0, 2.0)
-
-
-@dataclass
-class Iteration:
-    """One step of the loop (MWh/yr, EUR/yr). ``kind``: "step" (the trust-region loop),
-    "threshold" (a threshold trial), "search" (a round of the local search,
-    :mod:`essize.sizing.search`: its best trial) or "prediction" (the chosen plan valued
-    in the linearisation around it as built, :meth:`_Loop.predict`)."""
-
-    rho: float
-    accepted: bool
-    predicted_mwh_per_year: float
-    simulated_mwh_per_year: float
-    predicted_net_benefit_eur_per_year: float
-    simulated_net_benefit_eur_per_year: float
-    kind: str = "step"
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain JSON: a figure not computed (a threshold trial's prediction, a step the
-        solver or the network could not complete) is None."""
-        return {k: (None if isinstance(v, float) and not math.isfinite(v) else
-                    float(v) if isinstance(v, float) else v)
-                for k, v in dataclasses.asdict(self).items()}
-
-
-@dataclass
-class Coupled:
-    """An alternative sized with the network in the loop."""
-
-    alternative: Any                      # essize.sizing.AlternativeResult
-    evaluation: Any                       # essize.plans.PlanEvaluation of its plan
-    iterations: list[Iteration] = field(default_factory=list)
-    site_data: dict[str, Any] = field(default_factory=dict)
-    search: Any = None                    # essize.sizing.search.SearchEnd of its search
-
-    @property
-    def agreement_pct(self) -> float:
-        """The larger disagreement of saving and net benefit [%]."""
-        return max(_pct(self.alternative.recovered_mwh_per_year,
-                        self.evaluation.recovered_mwh_per_year),
-                   _pct(self.alternative.net_benefit_eur,
-                        self.evaluation.net_benefit_eur_per_year))
-
-
-def _pct(predicted: float, simulated: float) -> float:
-    if simulated == predicted:
-        return 0.0
-    return 100.0 * abs(simulated - predicted) / max(abs(simulated), abs(predicted))
-
-
-# --------------------------------------------------------------------------------------
-# Simulation of a set of devices (the timetable reused)
-
-
-def simulate_runs(study: Study, cyclic: bool = True) -> dict[str, NetworkRun]:
-    """The network runs of a study with devices in its supply block, keyed as
-    :attr:`essize.profiles.ProfileResult.runs` (``cyclic=False``: the storage starts at
-    its initial state of charge, no periodic state is sought)."""
-    scenarios = study.scenario_list
-    several = len(scenarios) > 1
-    jobs: list[tuple[str, NetworkModel, Any]] = []
-    for sc in scenarios:
-        variant = scenario_study(study, sc) if study.scenarios else study
-        fleets = ({"run": run_fleet(variant)} if study.timetable is None
-                  else timetable_cached(variant).fleets)
-        model = NetworkModel.from_study(variant)
-        if not cyclic and model.ess is not None:
-            model = dataclasses.replace(model, ess=dataclasses.replace(model.ess,
-                                                                       cyclic=False))
-        jobs += [(f"{sc.name}/{name}" if several else name, model, fleet)
-                 for name, fleet in fleets.items()]
-    done = map_runs(simulate_fleet, [(model, fleet) for _, model, fleet in jobs],
-                    min_work=RUN_POOL_MIN_WORK)
-    return {key: run for (key, _, _), run in zip(jobs, done, strict=True)}
-
-
-def probe_study(study: Study, inverters: dict[str, float], ess: dict[str, float],
-                thresholds: tuple[float, float, float] | None = None,
-                energies: dict[str, float] | None = None) -> Study:
-    """The study with a probe: an inverter of the given rating [kW] at each substation of
-    ``inverters`` and an ESS of the given power [kW] at each site of ``ess``, all at the
-    given controller thresholds (ESS charge, ESS discharge, inverter on [V]; default the
-    sizing's). An ESS has the energy of ``energies`` [kWh] with the first technology's
-    state-of-charge window, or (not given) unlimited energy."""
-    from essize.sizing import controller_thresholds
-
-    charge, discharge, on_v = thresholds or controller_thresholds(study)
-    subs = [s.model_dump(exclude_none=True) for s in study.supply.substations]
-    for sub in subs:
-        if inverters.get(sub["name"], 0.0) > 0:
-            sub["reversible"] = {"inverter_kw": inverters[sub["name"]], "on_voltage_v": on_v,
-                                 "efficiency": study.sizing.inverter.efficiency}
-    tech = study.sizing.technologies[0]
-    def window(site: str) -> dict[str, float]:
-        if energies is None:
-            return {"energy_kwh": PROBE_ENERGY_KWH, "soc_min": 0.0, "soc_max": 1.0,
-                    "soc_initial": 0.5}
-        return {"energy_kwh": energies[site], "soc_min": tech.soc_min,
-                "soc_max": tech.soc_max, "soc_initial": 0.5 * (tech.soc_min + tech.soc_max)}
-
-    devices = [{"site": site, "power_kw": p, **window(site),
-                "charge_efficiency": tech.charge_efficiency,
-                "discharge_efficiency": tech.discharge_efficiency,
-                "charge_above_v": charge, "discharge_below_v": discharge}
-               for site, p in ess.items() if p > 0]
-    return study_with(study, {"supply.ess": devices or None, "supply.substations": subs,
-                              "sizing": None})
-
-
-# --------------------------------------------------------------------------------------
-# The linearisation
-
-
-def step_factors(d_drawn_w: np.ndarray, absorbed_w: np.ndarray, discharged_w: np.ndarray,
-                 ac_per_dc: float) -> tuple[np.ndarray, np.ndarray]:
-    """Each step's values (alpha, delta) [-] of the flows it saw: the fall in energy drawn
-    at the AC side, dD [W], per W absorbed and per W discharged by all devices
-    (``absorbed_w``, ``discharged_w``: their sums per step). A step with one kind of
-    flow gives its own ratio; one with both gives the discharge the network's mean
-    value ``ac_per_dc`` and the absorption the rest; a step without a kind of flow gives
-    it the neutral value (alpha 0, delta ``ac_per_dc``). Clipped to ``ALPHA_RANGE`` and
-    ``DELTA_RANGE``."""
-    a, g = absorbed_w > FLOW_EPS_W, discharged_w > FLOW_EPS_W
-    alpha = np.zeros_like(d_drawn_w)
-    delta = np.full_like(d_drawn_w, ac_per_dc)
-    only_d = g & ~a
-    delta[only_d] = d_drawn_w[only_d] / discharged_w[only_d]
-    alpha[a] = (d_drawn_w[a] - np.where(g[a], ac_per_dc * discharged_w[a], 0.0)) \
-        / absorbed_w[a]
-    return np.clip(alpha, *ALPHA_RANGE), np.clip(delta, *DELTA_RANGE)
-
-
-def _drawn_w(run: NetworkRun) -> np.ndarray:
-    return np.maximum(run.result.p_sub_ac_w, 0.0).sum(axis=1)
-
-
-def probe_windows(study: Study, base: ProfileResult, runs: dict[str, NetworkRun],
-                  labels: dict[str, tuple[str, str]], ac_per_dc: float
-                  ) -> tuple[dict[str, list[dict[str, Any]]], list[MeterWindow]]:
-    """Every candidate site's windows from a probe's runs, in the form of
-    :func:`essize.sizing.profile_windows`: absorbed power as ``surplus_kw``, discharged
-    power as ``demand_kw`` and the step values ``absorb_factor``, ``discharge_factor``;
-    and the substations' draws and values of the same windows, in the same order
-    (:mod:`essize.sizing.joint`). ``labels``: site label -> (the substation of its
-    inverter, the site of its ESS), either None."""
-    subs = [s.name for s in study.supply.substations]
-    out: dict[str, list[dict[str, Any]]] = {label: [] for label in labels}
-    meters: list[MeterWindow] = []
-    for (scenario, run_key), rows in base.periods.groupby(["scenario", "run"], sort=False):
-        b, q = base.runs[run_key], runs[run_key]
-        res = q.result
-        names = q.model.ess.names if q.model.ess is not None else ()
-        flows: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-        for label, (sub, ess_site) in labels.items():
-            a_w, g_w = np.zeros(len(q.t_s)), np.zeros(len(q.t_s))
-            if sub is not None:
-                a_w = a_w + np.maximum(-res.p_sub_w[:, subs.index(sub)], 0.0)
-            if ess_site is not None and f"ESS {ess_site}" in names:
-                p = res.p_ess_w[:, names.index(f"ESS {ess_site}")]
-                a_w, g_w = a_w + np.maximum(p, 0.0), g_w + np.maximum(-p, 0.0)
-            flows[label] = (a_w, g_w)
-        absorbed = sum(f[0] for f in flows.values())
-        discharged = sum(f[1] for f in flows.values())
-        alpha, delta = step_factors(_drawn_w(b) - _drawn_w(q), absorbed, discharged,
-                                    ac_per_dc)
-        days = float(rows["days_per_year"].iloc[0])
-        weights = ([(row.period, days * row.scale) for row in rows.itertuples()]
-                   if q.periodic else [("day", days)])
-        flows = {k: (np.where(a > FLOW_EPS_W, a, 0.0), np.where(g > FLOW_EPS_W, g, 0.0))
-                 for k, (a, g) in flows.items()}
-        meter = meter_window(b.result.p_sub_ac_w, res.p_sub_ac_w,
-                             sum(f[0] for f in flows.values()),
-                             sum(f[1] for f in flows.values()), delta, q.dt_s, q.periodic)
-        for period, weight in weights:
-            meters.append(meter)
-            for label, (a_w, g_w) in flows.items():
-                out[label].append({"scenario": scenario, "period": period,
-                                   "weight": weight, "dt_s": q.dt_s, "periodic": q.periodic,
-                                   "surplus_kw": a_w / 1e3, "demand_kw": g_w / 1e3,
-                                   "absorb_factor": alpha, "discharge_factor": delta})
-    return out, meters
-
-
-def probe_scale(sites: dict[str, Any]) -> float:
-    """The probe's power step S [kW]: the largest device of the plan, at least
-    ``MIN_PROBE_KW``."""
-    top = [float(s.power_kw.sum()) for s in sites.values()] + \
-        [float(s.inverter_kw) for s in sites.values()]
-    return max([MIN_PROBE_KW, *top])
-
-
-def site_scales(sites: dict[str, Any], labels: Any, floor: float = MIN_PROBE_KW
-                ) -> dict[str, float]:
-    """Each candidate site's probe and trust-region power step S_i [kW]: its own largest
-    device (ESS power or inverter rating), at least ``floor``; a site without a
-    device gets the plan's :func:`probe_scale`. (One scale for every site, the largest
-    device's, let a small device at one site move by the largest one's step: on the
-    example's supercapacitor case, ``both`` then settled at a plan earning a quarter of
-    the one found with each site on its own scale.)"""
-    scale = probe_scale(sites) if sites else MIN_PROBE_KW
-    out = {}
-    for site in labels:
-        sol = sites.get(site)
-        own = max(float(sol.power_kw.sum()), float(sol.inverter_kw)) if sol else 0.0
-        out[site] = max(floor, own) if own > 0 else scale
-    return out
 
 
 # --------------------------------------------------------------------------------------
 # The loop
 
 
-def _bounds(sol: Any, n_techs: int, ess: bool, inv: bool, step_kw: float,
-            step_kwh: float, fixed: bool) -> Any:
+def _bounds(sol: SiteSolution | None, n_techs: int, ess: bool, inv: bool, step_kw: float,
+            step_kwh: float, fixed: bool) -> Bounds:
     """The trust region around a site's capacities: each within +- the step, or (``fixed``)
     the capacities themselves (to the solver's tolerance)."""
-    from essize.sizing import Bounds
-
     e = sol.energy_kwh if sol is not None else np.zeros(n_techs)
     p = sol.power_kw if sol is not None else np.zeros(n_techs)
     x = float(sol.inverter_kw) if sol is not None else 0.0
@@ -364,10 +174,10 @@ def _bounds(sol: Any, n_techs: int, ess: bool, inv: bool, step_kw: float,
                   x + step_kw if inv else 0.0)
 
 
-def couple(study: Study, name: str, start: Any, labels: dict[str, tuple[str | None,
-                                                                         str | None]],
-           base: ProfileResult, econ: Any, solver: str, stats: dict[str, Any],
-           start_evaluation: Any = None, progress: Any = None) -> Coupled:
+def couple(study: Study, name: str, start: AlternativeResult, labels: Labels,
+           base: ProfileResult, econ: Economics, solver: str, stats: dict[str, Any],
+           start_evaluation: PlanEvaluation | None = None,
+           progress: ProgressLike = None) -> Coupled:
     """Size one alternative with the network in the loop (the module docstring), from
     ``start`` (an :class:`essize.sizing.AlternativeResult`: the nearest-site optimum, or
     another alternative's network-consistent plan). ``labels``: every candidate site of
@@ -381,12 +191,7 @@ def couple(study: Study, name: str, start: Any, labels: dict[str, tuple[str | No
     (:func:`essize.sizing.search.local_search`), and its sizes are sized again from
     there. ``progress`` (:mod:`essize.progress`): a stage per loop, advanced as each iteration
     starts (the one running is shown)."""
-    from essize.plans import bonded_study, evaluate, plan_of
-    from essize.profiles import profile_cached
-    from essize.sizing import AlternativeResult, controller_thresholds
-    from essize.sizing.search import SEARCH_ROUNDS, local_search
-
-    thresholds = getattr(start, "thresholds", None) or controller_thresholds(study)
+    thresholds = start.thresholds or controller_thresholds(study)
     start = AlternativeResult(name, {s: sol for s, sol in start.sites.items()
                                      if s in labels}, econ, thresholds=thresholds)
     best = Coupled(start, start_evaluation or evaluate_or_none(study, start, base))
@@ -437,26 +242,24 @@ class _Loop:
 
     study: Study
     name: str
-    labels: dict[str, tuple[str | None, str | None]]
+    labels: Labels
     base: ProfileResult
     reference: ProfileResult
-    econ: Any
+    econ: Economics
     solver: str
     stats: dict[str, Any]
     candidates: list[Coupled]
     log: list[Iteration]
-    progress: Any = NO_PROGRESS
+    progress: Progress = NO_PROGRESS
 
-    def solve_all(self, best: Coupled, datas: dict[str, Any], meters: list[MeterWindow],
-                  step_kw: Any, step_kwh: Any) -> tuple[Any, Any]:
+    def solve_all(self, best: Coupled, datas: dict[str, SiteData], meters: list[MeterWindow],
+                  step_kw: dict[str, float], step_kwh: dict[str, float]
+                  ) -> tuple[AlternativeResult, AlternativeResult]:
         """Every site's program from ``datas``, solved with its capacities held at the
         centre's (the model's value there) and within the trust region (the step): the two
         plans. Without a demand charge the sites' programs are independent: built and
         solved on the local cores; with one they are joined by the substations' metered
         peaks (``meters``, :mod:`essize.sizing.joint`) and solved as one."""
-        from essize.sizing import AlternativeResult, SiteProgram, _nothing
-        from essize.sizing.program import solve_site
-
         techs = tuple(self.study.sizing.technologies)
         label = f"study {self.study.name or '<study>'}, alternative {self.name}"
         jobs, sites = [], []
@@ -493,7 +296,7 @@ class _Loop:
             sols = {}
             for site in self.labels:
                 if site not in solved:
-                    sols[site] = _nothing(site, techs)
+                    sols[site] = no_investment(site, techs)
                     continue
                 sol = sols[site] = solved[site][k]
                 if not joined:
@@ -506,14 +309,13 @@ class _Loop:
         return plans[0], plans[1]
 
     def linearise(self, best: Coupled, rho: float, floor: float = MIN_PROBE_KW,
-                  kind: str = "step") -> tuple[Any, Any, dict[str, Any]] | None:
+                  kind: str = "step"
+                  ) -> tuple[AlternativeResult, AlternativeResult, dict[str, SiteData]] | None:
         """The probe around ``best``'s plan at trust-region radius ``rho`` (each site's
         step ``rho`` x :func:`site_scales` with ``floor``) simulated and solved: the
         program with the plan's capacities held (its value of the plan) and within the
         trust region, with the data, or None where the network cannot solve the probe or
         the solver a site's program (each logged, as ``kind``)."""
-        from essize.sizing import SiteData
-
         current = best.alternative.sites
         step_kw = {site: rho * s
                    for site, s in site_scales(current, self.labels, floor).items()}
@@ -558,9 +360,6 @@ class _Loop:
         ``both``'s plan was predicted 4.5 % low at rho = 1/512, the loop's new plans
         there within 0.2 %). ``best`` as it is where the probe fails; logged as a step
         of kind "prediction"."""
-        from essize.plans import bonded_study
-        from essize.profiles import profile_cached
-
         sites = best.alternative.sites
         own = {}
         for site, (sub, ess_site) in self.labels.items():
@@ -598,8 +397,6 @@ class _Loop:
         ``rho``; the best simulated plan. ``predict_centre``: ``best``'s prediction is
         stale (its thresholds were moved): the first linearisation's model at it (the
         capacities held) is its prediction, and it becomes a candidate."""
-        from essize.plans import evaluate, plan_of
-
         for n_iter in range(iterations):
             self.progress.advance()
             lin = self.linearise(best, rho)
@@ -651,7 +448,7 @@ def _latest(candidates: list[Coupled], best: Coupled) -> Coupled:
     return same[-1] if same else best
 
 
-def _held(here: Any, centre: Any) -> Any:
+def _held(here: AlternativeResult, centre: AlternativeResult) -> AlternativeResult:
     """``here`` (the program solved with the centre's capacities held, to the solver's
     tolerance) with the centre's capacities exactly: the plan it describes is the centre's,
     whose simulation it is compared with."""
@@ -663,37 +460,8 @@ def _held(here: Any, centre: Any) -> Any:
     return dataclasses.replace(here, sites=sites)
 
 
-def threshold_range(study: Study) -> tuple[float, float]:
-    """The span the controller thresholds move in [V]: from the highest no-load voltage
-    U_0 to the regeneration limit U_max."""
-    model = NetworkModel.from_study(study)
-    return float(np.max(model.u0_v)), float(model.u_regen_max_v)
-
-
-def threshold_trials(alt: Any, labels: dict[str, tuple[str | None, str | None]],
-                     span: tuple[float, float], step: float) -> list[Any]:
-    """``alt`` with each threshold its devices use (inverter on; ESS charge, discharge)
-    moved ``step`` [V] up and down, one at a time, where it stays in range: the
-    inverter's on-voltage and the ESS's charge threshold between U_0 + 1 V and U_max - 1
-    V (below U_0 an inverter would return the rectifiers' own power), the discharge
-    threshold at least 1 V below the charge threshold."""
-    u0, top = span
-    uses_inv = any(sub is not None for sub, _ in labels.values())
-    uses_ess = any(e is not None for _, e in labels.values())
-    out = []
-    for k in ([2] if uses_inv else []) + ([0, 1] if uses_ess else []):
-        for sign in (1.0, -1.0):
-            thr = list(alt.thresholds)
-            thr[k] += sign * step
-            if (u0 + 1.0 <= thr[0] <= top - 1.0 and u0 + 1.0 <= thr[2] <= top - 1.0
-                    and thr[1] <= thr[0] - 1.0):
-                out.append(dataclasses.replace(alt, thresholds=tuple(thr)))
-    return out
-
-
-def _move_thresholds(study: Study, best: Coupled, labels: dict[str, tuple[str | None,
-                                                                         str | None]],
-                     base: ProfileResult, log: list[Iteration]) -> Coupled:
+def _move_thresholds(study: Study, best: Coupled, labels: Labels, base: ProfileResult,
+                     log: list[Iteration]) -> Coupled:
     """The plan with its thresholds moved one step (``THRESHOLD_STEP`` of the span,
     :func:`threshold_trials`) at a time while the network says it earns more (coordinate
     search; each trial a simulation, logged with rho = 0)."""
@@ -718,20 +486,6 @@ def _move_thresholds(study: Study, best: Coupled, labels: dict[str, tuple[str | 
             break
         current = better
     return current
-
-
-def evaluate_or_none(study: Study, alt: Any, base: ProfileResult | None,
-                     sites: Any = None, near: Any = None) -> Any:
-    """The simulated evaluation of an alternative's plan (:func:`essize.plans.evaluate`,
-    ``base`` and ``sites`` as there; ``near``: an alternative whose plan is evaluate's
-    ``near``), None where the network cannot solve it."""
-    from essize.plans import evaluate, plan_of
-
-    try:
-        return evaluate(study, plan_of(study, alt), base, sites=sites,
-                        near=None if near is None else plan_of(study, near))
-    except ConvergenceError:
-        return None
 
 
 def _settled(candidates: list[Coupled], best: Coupled) -> bool:

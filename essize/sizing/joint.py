@@ -24,7 +24,7 @@ drawn again), so with a demand charge the sites' programs of the loop
   :func:`essize.sizing.coupling.step_factors` splits dD_t).
 
 Metering intervals start every quarter of an interval (the meter's clock is not known) and
-wrap around a repeating window (:func:`essize.sizing.program.interval_matrix`). Exact
+wrap around a repeating window (:func:`essize.sizing.windows.interval_matrix`). Exact
 reduction: an interval whose mean even with the largest change the probe's flows allow
 (|alpha_j| A + |delta_j| G over it; the program's flows are at most the probe's) stays
 below the substation's highest mean less its largest change cannot hold the peak, and is
@@ -42,13 +42,9 @@ import numpy as np
 import scipy.sparse as sp
 
 from essize.sizing.economics import Economics
-from essize.sizing.program import (
-    Bounds,
-    SiteProgram,
-    SiteSolution,
-    interval_matrix,
-    solve_problem,
-)
+from essize.sizing.program import Bounds, SiteProgram, solve_problem
+from essize.sizing.solution import SiteSolution
+from essize.sizing.windows import interval_matrix
 
 FLOW_EPS_MW = 1e-5      # flows below this are no flow [MW] (as coupling.FLOW_EPS_W)
 
@@ -122,8 +118,8 @@ def _site_terms(program: SiteProgram, blocks: list[tuple[int, int, sp.csr_matrix
     """A site's (rows x absorbing steps) and (rows x discharging steps) matrices: each
     interval mean's fall per MW the site absorbs or discharges at its kept steps."""
     d = program.data
-    i_s, i_d = program._index
-    n_s, n_d = program._shape
+    i_s, i_d = program.steps.surplus_index, program.steps.demand_index
+    n_s, n_d = program.shape
     parts: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {"a": [], "g": []}
     firsts, steps = d.windows["first"].to_numpy(), d.windows["steps"].to_numpy()
     offset = 0
@@ -192,7 +188,7 @@ class JointProgram:
             p.prepare(econ, ess, inv, b)
         self._charge.value = econ.demand_charge
         status, elapsed = solve_problem(self.problem, solver, label)
-        sols = {p.data.site: p._solution(econ, status, elapsed, self.problem)
+        sols = {p.data.site: p.solution(econ, status, elapsed, self.problem)
                 for p in self.programs}
         fall_kw = 1e3 * float(np.sum(self._peak0 - self._peak.value))
         return sols, fall_kw

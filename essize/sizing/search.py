@@ -21,7 +21,7 @@ A round's trials, each from the current plan with one change of relative size f:
   ``MIN_PROBE_KW``);
 - each controller threshold the plan's devices use moved up and down by
   ``THRESHOLD_STEP`` x (f / ``SEARCH_STEP``) of the span from U_0 to U_max
-  (:func:`essize.sizing.coupling.threshold_trials`).
+  (:func:`essize.sizing.thresholds.threshold_trials`).
 
 The round's trials are simulated together on the local cores
 (:func:`essize.workers.map_runs`), and then the plan with every site's best improving
@@ -53,20 +53,15 @@ from typing import Any
 
 import numpy as np
 
-from essize.config import Study
-from essize.progress import NO_PROGRESS
-from essize.sizing.coupling import (
-    GAIN_TOL,
-    GAIN_TOL_EUR,
-    MIN_PROBE_KW,
-    PROBE_SECONDS,
-    THRESHOLD_STEP,
-    Coupled,
-    Iteration,
-    evaluate_or_none,
-    threshold_range,
-    threshold_trials,
-)
+from essize.config import Study, Technology
+from essize.plans import PlanEvaluation, plan_of, plan_yaml
+from essize.profiles import candidate_sites
+from essize.progress import NO_PROGRESS, Progress
+from essize.sizing.alternative import AlternativeResult
+from essize.sizing.probe import MIN_PROBE_KW, PROBE_SECONDS, Labels
+from essize.sizing.solution import no_investment
+from essize.sizing.thresholds import THRESHOLD_STEP, threshold_range, threshold_trials
+from essize.sizing.trials import GAIN_TOL, GAIN_TOL_EUR, Coupled, Iteration, evaluate_or_none
 from essize.workers import map_runs
 
 SEARCH_STEP = 0.25        # the first relative change of a size [-]
@@ -75,14 +70,12 @@ SEARCH_MIN_STEP = 0.06    # the search ends when the change falls below this [-]
 SEARCH_ROUNDS = 40        # rounds of trials at most: a bound on the time, not a criterion
 
 
-def neighbours(alt: Any, labels: dict[str, tuple[str | None, str | None]], f: float,
-               techs: tuple) -> list[Any]:
+def neighbours(alt: AlternativeResult, labels: Labels, f: float,
+               techs: tuple[Technology, ...]) -> list[AlternativeResult]:
     """The trial plans of a round around ``alt`` (an
     :class:`essize.sizing.AlternativeResult`) with relative change ``f`` (the module
     docstring), each an alternative with one site's solution changed (its prediction
     stale: only its capacities are meant)."""
-    from essize.sizing import _nothing
-
     sites = alt.sites
     ess_p = [float(s.power_kw.sum()) for s in sites.values() if s.energy_kwh.sum() > 0]
     ratios = [float(s.energy_kwh.sum() / s.power_kw.sum()) for s in sites.values()
@@ -95,14 +88,14 @@ def neighbours(alt: Any, labels: dict[str, tuple[str | None, str | None]], f: fl
     if len(techs):
         first[0] = 1.0
 
-    def changed(site: str, **sizes: Any) -> Any:
-        sol = sites.get(site) or _nothing(site, techs)
+    def changed(site: str, **sizes: Any) -> AlternativeResult:
+        sol = sites.get(site) or no_investment(site, techs)
         return dataclasses.replace(alt, sites={**sites,
                                                site: dataclasses.replace(sol, **sizes)})
 
     trials = []
     for site, (sub, ess_site) in labels.items():
-        sol = sites.get(site) or _nothing(site, techs)
+        sol = sites.get(site) or no_investment(site, techs)
         if ess_site is not None:
             e, p = sol.energy_kwh, sol.power_kw
             if e.sum() > 0 and p.sum() > 0:
@@ -122,19 +115,19 @@ def neighbours(alt: Any, labels: dict[str, tuple[str | None, str | None]], f: fl
     return trials
 
 
-def _trial(study: Study, alt: Any, near: Any = None) -> Any:
+def _trial(study: Study, alt: AlternativeResult, near: AlternativeResult | None = None
+           ) -> PlanEvaluation | None:
     """The simulated evaluation of a trial plan (None where the network cannot solve
     it), against the study's own network without devices and without per-site profiles
     (the figures do not depend on them): a job for the local cores. ``near``: the plan
     the trial perturbs, whose steps an inverter trial shares where they solve it too
     (:func:`essize.plans.evaluate`)."""
-    from essize.profiles import candidate_sites
-
     return evaluate_or_none(study, alt, None, sites=candidate_sites(study).iloc[:0],
                             near=near)
 
 
-def combined(alt: Any, better: list[Any]) -> Any:
+def combined(alt: AlternativeResult, better: list[AlternativeResult]
+             ) -> AlternativeResult | None:
     """``alt`` with the changes of every trial in ``better`` (best first) that changes a
     site no earlier one changed: the improving directions of a round taken at once."""
     sites = dict(alt.sites)
@@ -182,25 +175,22 @@ def describe(end: dict[str, Any]) -> str:
             f"near this one")
 
 
-def local_search(study: Study, best: Coupled, labels: dict[str, tuple[str | None,
-                                                                      str | None]],
-                 log: list[Iteration], progress: Any = NO_PROGRESS
-                 ) -> tuple[Coupled, SearchEnd]:
+def local_search(study: Study, best: Coupled, labels: Labels, log: list[Iteration],
+                 progress: Progress = NO_PROGRESS) -> tuple[Coupled, SearchEnd]:
     """The plan of ``best`` polished by the pattern search of the module docstring: the
     best plan found (``best`` itself if no trial beats it) and how the search ended. Each
     round is logged with rho = 0 and no prediction (the round's best plan, accepted or
     not)."""
-    from essize.plans import plan_of, plan_yaml
-
     techs = tuple(study.sizing.technologies)
     span = threshold_range(study)
     current, f = best, SEARCH_STEP
-    seen: dict[str, Any] = {}           # a plan's YAML -> its evaluation (None: unsolved)
+    # a plan's YAML -> its evaluation (None: unsolved)
+    seen: dict[str, PlanEvaluation | None] = {}
 
-    def key(alt: Any) -> str:
+    def key(alt: AlternativeResult) -> str:
         return plan_yaml(plan_of(study, alt))
 
-    def evaluated(alts: list[Any]) -> list[Any]:
+    def evaluated(alts: list[AlternativeResult]) -> list[PlanEvaluation | None]:
         keys = [key(alt) for alt in alts]
         todo = {k: alt for k, alt in zip(keys, alts, strict=True) if k not in seen}
         done = map_runs(_trial, [(study, alt, current.alternative) for alt in todo.values()])

@@ -8,7 +8,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import cvxpy as cp
 import pandas as pd
@@ -22,92 +22,24 @@ from essize.profiles import (
     profile_cached,
     reattribute,
 )
-from essize.progress import ProgressLike, as_progress
+from essize.progress import Progress, ProgressLike, as_progress
+from essize.sizing.alternative import AlternativeResult
+from essize.sizing.cache import solve_cached
+from essize.sizing.coupling import couple
 from essize.sizing.economics import Economics
-from essize.sizing.program import (
-    DEFAULT_SOLVER,
-    SiteData,
-    SiteSolution,
-    _nothing,
-    profile_windows,
-    solve_cached,
-)
-from essize.sizing.verification import (
-    _coupled_verification,
-    controller_thresholds,
-    supply_energy,
-    verify_sizing,
-)
-from essize.workers import map_runs, submit_runs
+from essize.sizing.program import DEFAULT_SOLVER
+from essize.sizing.solution import SiteSolution, no_investment
+from essize.sizing.thresholds import controller_thresholds
+from essize.sizing.trials import Coupled
+from essize.sizing.verification import supply_energy, verify_coupled, verify_sizing
+from essize.sizing.windows import SiteData, profile_windows
+from essize.workers import Pending, map_runs, submit_runs
 
 BEST_TIE_EUR = 1.0   # alternatives within this of each other a year are a tie [EUR/yr]
 
 
 # --------------------------------------------------------------------------------------
 # The study: alternatives, report, verification
-
-
-@dataclass(frozen=True)
-class AlternativeResult:
-    """One alternative's plan: per site its optimum; totals as properties."""
-
-    name: str
-    sites: dict[str, SiteSolution]
-    econ: Economics = field(repr=False)
-    note: str = ""
-    # controller thresholds (ESS charge above, ESS discharge below, inverter on) [V]: the
-    # sizing's choice with the network in the loop; None: controller_thresholds' defaults
-    thresholds: tuple[float, float, float] | None = None
-    # the fall in the substations' metered peaks the network-consistent program predicts,
-    # summed [kW] (essize.sizing.joint; the nearest-site sites carry their own)
-    peak_reduction_kw: float = 0.0
-
-    @property
-    def capital_eur(self) -> float:
-        return sum(s.capital_eur(self.econ) for s in self.sites.values())
-
-    @property
-    def annualised_cost_eur(self) -> float:
-        return sum(s.annualised_cost_eur(self.econ) for s in self.sites.values())
-
-    @property
-    def annual_saving_eur(self) -> float:
-        return (sum(s.annual_saving_eur(self.econ) for s in self.sites.values())
-                + self.econ.demand_charge * self.peak_reduction_kw)
-
-    @property
-    def om_eur(self) -> float:
-        return sum(s.om_eur(self.econ) for s in self.sites.values())
-
-    @property
-    def net_benefit_eur(self) -> float:
-        """Annual saving minus annualised cost [EUR/yr] (what the program maximises)."""
-        return self.annual_saving_eur - self.annualised_cost_eur
-
-    @property
-    def recovered_mwh_per_year(self) -> float:
-        return sum(s.recovered_kwh_per_year for s in self.sites.values()) / 1e3
-
-    @property
-    def npv_eur(self) -> float:
-        """Net present value over the project life [EUR]: the net annual benefit (saving
-        minus annualised cost, replacements included) times the annuity factor
-        1 / CRF(r, project life) (NREL/TP-462-5173, eq. 4-7)."""
-        return self.net_benefit_eur * self.econ.annuity_years
-
-    @property
-    def taken_mwh_per_year(self) -> float:
-        """Energy taken from what would be burnt (charged plus exported) [MWh/yr]."""
-        return sum(s.taken_kwh_per_year for s in self.sites.values()) / 1e3
-
-    @property
-    def payback_years(self) -> float | None:
-        """Simple payback: capital over (annual saving - O&M) [yr]; None if it never pays
-        back, 0 with no capital."""
-        if self.capital_eur <= 0:
-            return 0.0
-        net = self.annual_saving_eur - self.om_eur
-        return self.capital_eur / net if net > 0 else None
 
 
 @dataclass(frozen=True)
@@ -120,7 +52,7 @@ class SizingResult:
     site_data: dict[str, dict[str, SiteData]] = field(repr=False)   # alternative -> site
     profiles: ProfileResult = field(repr=False)
     verified: ProfileResult | None = field(repr=False, default=None)  # with the devices
-    coupled: dict[str, Any] | None = field(repr=False, default=None)   # essize.sizing.coupling
+    coupled: dict[str, Coupled] | None = field(repr=False, default=None)   # sizing.coupling
 
     def table(self) -> pd.DataFrame:
         """One row per alternative and site (and a total row per alternative)."""
@@ -184,8 +116,20 @@ def _thresholds_dict(study: Study, alt: AlternativeResult) -> dict[str, float]:
             "inverter_on_voltage_v": on_v}
 
 
-def _sites(study: Study) -> tuple[pd.DataFrame, list[str], list[str]]:
-    """Candidate sites for the attribution, ESS sites and inverter sites."""
+class SizingSites(NamedTuple):
+    """Where a study's sizing may place devices: the candidate sites the profiles
+    attribute to (rows of :func:`essize.profiles.candidate_sites`), the ESS sites and the
+    inverter sites (a substation sharing a station's name as "NAME (substation)")."""
+
+    attribution: pd.DataFrame
+    ess: list[str]
+    inverters: list[str]
+
+
+def sizing_sites(study: Study) -> SizingSites:
+    """Candidate sites for the attribution, ESS sites and inverter sites
+    (``sizing.ess_sites``, default every station; ``sizing.inverter_sites``, default every
+    substation)."""
     sz = study.sizing
     all_sites = candidate_sites(study)
     stations = [s.name for s in study.line.stations]
@@ -197,7 +141,7 @@ def _sites(study: Study) -> tuple[pd.DataFrame, list[str], list[str]]:
     inv_labels = [n if n not in stations else f"{n} (substation)" for n in inv]
     wanted = list(dict.fromkeys([*ess, *inv_labels]))
     chosen = all_sites[all_sites["site"].isin(wanted)]
-    return chosen, [label[s] for s in ess], inv_labels
+    return SizingSites(chosen, [label[s] for s in ess], inv_labels)
 
 
 def size(study: Study, solver: str = DEFAULT_SOLVER, verify: bool = True,
@@ -221,7 +165,7 @@ def size(study: Study, solver: str = DEFAULT_SOLVER, verify: bool = True,
         raise ConfigError([Problem("--solver", solver, "one of the installed solvers: "
                                    + ", ".join(cp.installed_solvers()))], study=name)
     solver = solver.upper()
-    sites, ess_sites, inv_sites = _sites(study)
+    sites, ess_sites, inv_sites = sizing_sites(study)
     prof = prof or profile_cached(study, sites, progress=bar)
     forward_ac, _, forward_dc = supply_energy(prof)
     econ = dataclasses.replace(Economics.from_sizing(study),
@@ -273,7 +217,7 @@ def size(study: Study, solver: str = DEFAULT_SOLVER, verify: bool = True,
             worth["both"] = worth[taken]
         best = _best(worth)
         _verifying(bar, verify)
-        verification, checked = (_coupled_verification(study, alts, coupled, best, prof)
+        verification, checked = (verify_coupled(study, alts, coupled, best, prof)
                                  if verify else (None, None))
         return SizingResult(study, alts, best, stats, verification, site_data, prof,
                             checked, coupled)
@@ -289,7 +233,7 @@ def size(study: Study, solver: str = DEFAULT_SOLVER, verify: bool = True,
 @dataclass
 class _SitePrograms:
     """The nearest-site programs of a study's alternatives (every candidate site's, on the
-    local cores: :func:`essize.sizing.program.solve_cached`); the solutions and site data
+    local cores: :func:`essize.sizing.cache.solve_cached`); the solutions and site data
     gathered in ``results`` and ``site_data`` per alternative, the solver's statistics in
     ``stats``."""
 
@@ -316,7 +260,8 @@ class _SitePrograms:
         collect, jobs = self._jobs(alt)
         return _Later(submit_runs(solve_cached, jobs), collect)
 
-    def _jobs(self, alt: str) -> tuple[Any, list[tuple]]:
+    def _jobs(self, alt: str
+              ) -> tuple[Callable[[list[tuple[SiteSolution, float]]], None], list[tuple]]:
         """An alternative's programs as jobs, and the function that gathers their
         results."""
         study, techs = self.study, tuple(self.study.sizing.technologies)
@@ -331,7 +276,7 @@ class _SitePrograms:
             allow_inv = site in self.inv_sites and alt != "ess"
             data = datas[site] = SiteData.from_windows(site, windows[site], allow_ess)
             if data.n_steps == 0:
-                sols[site] = _nothing(site, techs)
+                sols[site] = no_investment(site, techs)
                 continue
             jobs.append((data, self.key, alt, tuple(own), techs,
                          study.sizing.demand_charge_eur_per_kw_year > 0, self.econ,
@@ -357,8 +302,8 @@ class _Later:
     """Programs started on the pool: :meth:`result` waits for them and gathers them into
     their :class:`_SitePrograms`; :meth:`cancel` drops them."""
 
-    pending: Any                  # essize.workers.Pending
-    collect: Callable[[list[Any]], None]
+    pending: Pending
+    collect: Callable[[list[tuple[SiteSolution, float]]], None]
 
     def result(self) -> None:
         self.collect(self.pending.result())
@@ -367,7 +312,7 @@ class _Later:
         self.pending.cancel()
 
 
-def _verifying(progress: Any, verify: bool) -> None:
+def _verifying(progress: Progress, verify: bool) -> None:
     if verify:
         progress.stage("verification in the network")
 
@@ -397,19 +342,17 @@ def _best(worth: dict[str, float]) -> str:
 def _couple_all(study: Study, alts: dict[str, AlternativeResult], in_loop: list[str],
                 ess_sites: list[str], inv_sites: list[str], prof: ProfileResult,
                 econ: Economics, solver: str, stats: dict[str, Any],
-                progress: ProgressLike = None) -> dict[str, Any]:
+                progress: ProgressLike = None) -> dict[str, Coupled]:
     """The alternatives ``in_loop`` sized with the network in the loop
     (:func:`essize.sizing.coupling.couple`), from their nearest-site optimum; ``both`` from the
     better of the ``ess`` and ``reversible`` plans (so it is never below either)."""
-    from essize.sizing.coupling import couple
-
     def labels(ess: bool, inv: bool) -> dict[str, tuple[str | None, str | None]]:
         own = [*(ess_sites if ess else []), *(inv_sites if inv else [])]
         return {s: (s.removesuffix(" (substation)") if inv and s in inv_sites else None,
                     s.removesuffix(" (substation)") if ess and s in ess_sites else None)
                 for s in dict.fromkeys(own)}
 
-    out: dict[str, Any] = {}
+    out: dict[str, Coupled] = {}
     for alt, ess, inv in (("ess", True, False), ("reversible", False, True)):
         if alt in in_loop:
             out[alt] = couple(study, alt, alts[alt], labels(ess, inv), prof, econ, solver,

@@ -1,51 +1,32 @@
-"""Verification: a plan in the network simulation beside the program's prediction, and
-the controller thresholds a plan uses by default."""
+"""Verification: a plan in the network simulation beside the program's prediction (the
+controller thresholds a plan uses by default: :mod:`essize.sizing.thresholds`)."""
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-import pandas as pd
-
 from essize.config import Study
+from essize.plans import PlanEvaluation, evaluate, network_energies, plan_of
 from essize.profiles import ProfileResult
 
 if TYPE_CHECKING:
-    from essize.sizing.study import AlternativeResult
+    import pandas as pd
 
-
-def controller_thresholds(study: Study) -> tuple[float, float, float]:
-    """Voltage thresholds of the verification's devices [V]: ESS charge, ESS discharge,
-    inverter on. Defaults (an essize choice): charge and inverter at a quarter of the way
-    from the highest substation no-load voltage to the trains' regeneration limit (above
-    what the substations can produce, so only regenerated power is taken; below where
-    trains start burning); discharge at the nominal voltage."""
-    from essize.network import NetworkModel
-
-    model = NetworkModel.from_study(study)
-    u0 = float(np.max(model.u0_v))
-    u_top = model.u_regen_max_v
-    sz = study.sizing
-    charge = sz.ess_charge_above_v or u0 + 0.25 * (u_top - u0)
-    inverter = sz.inverter_on_voltage_v or u0 + 0.25 * (u_top - u0)
-    discharge = sz.ess_discharge_below_v or study.supply.nominal_voltage_v
-    return charge, min(discharge, charge - 1.0), inverter
+    from essize.sizing.alternative import AlternativeResult
+    from essize.sizing.trials import Coupled
 
 
 def supply_energy(prof: ProfileResult) -> tuple[float, float, float]:
     """Energy the substations draw at their AC side [MWh/yr] (their DC output plus
     their own losses), energy the inverters return to it (after their losses) and the
     substations' forward DC output [MWh/yr], each window weighted as in the program."""
-    from essize.plans import network_energies
-
     e = network_energies(prof)
     return e["drawn"], e["returned"], e["dc_forward"]
 
 
 def verify_sizing(study: Study, alts: dict[str, AlternativeResult], best: str,
                   sites: pd.DataFrame, baseline: ProfileResult, keep: bool = False
-                  ) -> Any:
+                  ) -> dict[str, Any] | tuple[dict[str, Any], ProfileResult | None]:
     """Put the chosen sizes into the network and compare what the network then saves with
     the program's prediction. The best alternative is checked, or, when it is to invest
     nothing, the investment alternative that recovers most (so that the check says
@@ -63,8 +44,6 @@ def verify_sizing(study: Study, alts: dict[str, AlternativeResult], best: str,
     costs (replacement from the simulated discharge). ``keep``: also return the network
     run with the devices (None when nothing was simulated).
     """
-    from essize.plans import evaluate, plan_of
-
     which = best
     if alts[best].recovered_mwh_per_year <= 0:
         candidates = [a for a in alts if alts[a].recovered_mwh_per_year > 0]
@@ -79,15 +58,13 @@ def verify_sizing(study: Study, alts: dict[str, AlternativeResult], best: str,
     return (out, ev.simulated) if keep else out
 
 
-def _coupled_verification(study: Study, alts: dict[str, AlternativeResult],
-                          coupled: dict[str, Any], best: str, prof: ProfileResult
-                          ) -> tuple[dict[str, Any], ProfileResult | None]:
+def verify_coupled(study: Study, alts: dict[str, AlternativeResult],
+                   coupled: dict[str, Coupled], best: str, prof: ProfileResult
+                   ) -> tuple[dict[str, Any], ProfileResult | None]:
     """The verification of the network-consistent sizing: per investing alternative, its
     prediction beside its simulation and the iterations; at the top level the best one
     (or, when it invests nothing, the investing one that saves most), with the run of
     its plan kept for the report."""
-    from essize.plans import evaluate, plan_of
-
     per = {a: _verification_row(a, alts[a], c.evaluation) | {
         "iterations": len(c.iterations), "network_in_loop": True,
         "iteration_log": [it.to_dict() for it in c.iterations],
@@ -112,7 +89,8 @@ def _coupled_verification(study: Study, alts: dict[str, AlternativeResult],
     return {**per[which], "alternatives": per}, ev.simulated
 
 
-def _verification_row(which: str, alt: AlternativeResult, ev: Any) -> dict[str, Any]:
+def _verification_row(which: str, alt: AlternativeResult, ev: PlanEvaluation
+                      ) -> dict[str, Any]:
     """Predicted against simulated for one alternative's plan (MWh/yr, EUR/yr, %)."""
     predicted, simulated = alt.recovered_mwh_per_year, ev.recovered_mwh_per_year
     net_p, net_s = alt.net_benefit_eur, ev.net_benefit_eur_per_year
