@@ -21,7 +21,7 @@ drawn again), so with a demand charge the sites' programs of the loop
   its draw dD_jt: dD_jt / A_t at a step that only absorbs, dD_jt / G_t at one that only
   discharges; at a step with both, the discharge gets the step's value delta_t in the
   share dD_jt / dD_t of the whole fall and the absorption the rest (as
-  :func:`essize.sizing.coupling.step_factors` splits dD_t).
+  :func:`essize.sizing.probe.step_factors` splits dD_t).
 
 Metering intervals start every quarter of an interval (the meter's clock is not known) and
 wrap around a repeating window (:func:`essize.sizing.windows.interval_matrix`). Exact
@@ -46,7 +46,7 @@ from essize.sizing.program import Bounds, SiteProgram, solve_problem
 from essize.sizing.solution import SiteSolution
 from essize.sizing.windows import interval_matrix
 
-FLOW_EPS_MW = 1e-5      # flows below this are no flow [MW] (as coupling.FLOW_EPS_W)
+FLOW_EPS_MW = 1e-5      # flows below this are no flow [MW] (as probe.FLOW_EPS_W)
 
 
 @dataclass(frozen=True)
@@ -68,7 +68,7 @@ def meter_window(base_w: np.ndarray, probe_w: np.ndarray, absorbed_w: np.ndarray
     """A window's meter data from the substations' AC power [W] (steps x substations)
     without devices (``base_w``) and with the probe (``probe_w``), the probe's absorbed
     and discharged power summed over its sites [W] and the step's discharge values
-    ``delta_t`` [-] (:func:`essize.sizing.coupling.step_factors`)."""
+    ``delta_t`` [-] (:func:`essize.sizing.probe.step_factors`)."""
     d_sub = np.maximum(base_w, 0.0) - np.maximum(probe_w, 0.0)       # dD_jt [W]
     a, g = absorbed_w > FLOW_EPS_MW * 1e6, discharged_w > FLOW_EPS_MW * 1e6
     alpha, delta = np.zeros_like(d_sub), np.zeros_like(d_sub)
