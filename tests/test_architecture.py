@@ -91,7 +91,8 @@ def base_of(name: str, node: ast.ImportFrom) -> str:
 def imported(name: str, *, run_only: bool = True) -> Iterator[tuple[int, str]]:
     """``(line, module)`` for each module of essize that module ``name`` imports:
     ``import essize.a.b`` gives essize.a.b; ``from essize.pkg import x`` gives essize.pkg.x
-    when x is a submodule, essize.pkg (its ``__init__``) otherwise."""
+    when x is a submodule, essize.pkg (its ``__init__``) otherwise, or the submodule a
+    lazy essize.pkg imports x from (:func:`lazy_homes`)."""
     for node in walk(tree(name), run_only=run_only):
         if isinstance(node, ast.Import):
             for alias in node.names:
@@ -104,7 +105,34 @@ def imported(name: str, *, run_only: bool = True) -> Iterator[tuple[int, str]]:
                 continue
             for alias in node.names:
                 sub = f"{base}.{alias.name}"
-                yield node.lineno, sub if sub in modules() else base
+                yield node.lineno, sub if sub in modules() else lazy_home(base, alias.name)
+
+
+@functools.cache
+def lazy_homes(package: str) -> dict[str, str]:
+    """A package whose ``__init__`` hands on its names lazily (a module-level
+    ``__getattr__``, PEP 562) imports a name's submodule when the name is first taken
+    from it; the submodule is the one its ``if TYPE_CHECKING:`` block imports the name
+    from. ``{name: submodule}``, empty for a package that is not lazy."""
+    body = tree(package).body
+    if not any(isinstance(n, ast.FunctionDef) and n.name == "__getattr__" for n in body):
+        return {}
+    homes = {}
+    for node in body:
+        if isinstance(node, ast.If) and is_type_checking(node):
+            for inner in node.body:
+                if isinstance(inner, ast.ImportFrom):
+                    home = known(base_of(package, inner))
+                    for alias in inner.names:
+                        if home is not None:
+                            homes[alias.asname or alias.name] = home
+    return homes
+
+
+def lazy_home(module: str, name: str) -> str:
+    """The module ``from module import name`` runs: the name's submodule in a lazy
+    package, ``module`` itself otherwise."""
+    return lazy_homes(module).get(name, module) if is_package(module) else module
 
 
 def bindings(name: str) -> dict[str, str]:
