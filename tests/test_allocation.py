@@ -217,21 +217,21 @@ def test_count_formats_huge_figures() -> None:
     assert count(1e300) == "1e+300"
 
 
-def _readme_limits() -> dict[str, tuple[str, str]]:
-    text = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+def _documented_limits() -> dict[str, tuple[str, str]]:
+    text = (Path(__file__).resolve().parents[1] / "docs" / "cli.md").read_text(encoding="utf-8")
     rows = re.findall(r"^\| `limits\.(\w+)` \| ([\d,]+) \| [^|]+ \| ([^|]+) \|$", text, re.M)
     return {key: (default, example.strip()) for key, default, example in rows}
 
 
 def test_the_readme_states_every_limit_with_its_default() -> None:
-    rows = _readme_limits()
+    rows = _documented_limits()
     assert set(rows) == set(Limits.model_fields)
     for key, (default, _) in rows.items():
         assert int(default.replace(",", "")) == getattr(DEFAULT_LIMITS, key), key
 
 
 def test_the_readme_figures_of_the_example_are_its_own() -> None:
-    rows = {k: v[1] for k, v in _readme_limits().items()}
+    rows = {k: v[1] for k, v in _documented_limits().items()}
     study = load_study(EXAMPLE)
     pl = essize.timetable.plan(study)
     steps = max(round(p.headway_s / study.timetable.time_step_s) for p in study.timetable.periods)

@@ -32,7 +32,7 @@ Count = Annotated[int, BeforeValidator(_whole), Field(ge=1)]
 
 
 class Limits(StrictModel):
-    """Allocation budget of a study (README, "Limits"; defaults sized in data/README.md)."""
+    """Allocation budget of a study (docs/cli.md, "Limits"; defaults sized in data/README.md)."""
 
     max_stations: Count = Field(1_000, description="stations on the line [-]")
     max_periods: Count = Field(500, description="service periods of the timetable [-]")
