@@ -80,19 +80,15 @@ def _key_results(r: RunResult) -> dict[str, Any]:
     """Regenerated, burnt and substation energy per year (DC output, AC side and the
     substations' losses; conductor losses); per alternative its recovered
     energy, capital, net benefit and payback, and the total E, P and P_inv; the best."""
-    prof = r.profiles
-    days = float(prof.scenarios["days_per_year"].sum())
-    eb = prof.energy_balance()
-    regen_kwh = sum(float(row.regenerated_kwh_per_h) * float(row.hours)
-                    * float(prof.weights[row.scenario]) for row in prof.periods.itertuples())
+    year = r.profiles.annual.balance_mwh
     row: dict[str, Any] = {
-        "regenerated_mwh_per_year": regen_kwh * days / 1e3,
-        "burnt_mwh_per_year": eb["resistor_kwh"] * days / 1e3,
-        "burnt_share_pct": prof.burnt_share_pct(),
-        "substations_mwh_per_year": eb["substations_kwh"] * days / 1e3,
-        "substations_ac_mwh_per_year": eb["substations_ac_kwh"] * days / 1e3,
-        "substation_losses_mwh_per_year": eb["substation_losses_kwh"] * days / 1e3,
-        "losses_mwh_per_year": eb["losses_kwh"] * days / 1e3,
+        "regenerated_mwh_per_year": r.profiles.annual.regenerated_mwh_per_year,
+        "burnt_mwh_per_year": year["burnt_mwh_per_year"],
+        "burnt_share_pct": r.profiles.burnt_share_pct(),
+        "substations_mwh_per_year": year["substations_mwh_per_year"],
+        "substations_ac_mwh_per_year": year["grid_ac_mwh_per_year"],
+        "substation_losses_mwh_per_year": year["substation_losses_mwh_per_year"],
+        "losses_mwh_per_year": year["conductor_losses_mwh_per_year"],
     }
     if r.regen is not None:
         row["run_regen_share_pct"] = r.regen.regen_share_pct

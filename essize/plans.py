@@ -35,6 +35,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from essize import results
 from essize.config import (
     Study,
     problems_from_validation,
@@ -272,66 +273,6 @@ class PlanEvaluation:
         return out
 
 
-def _per_year(prof: ProfileResult, values: dict[str, Any]) -> dict[str, float]:
-    """Sums over every run's steps of per-step powers [W] (functions of a NetworkRun),
-    each window weighted as in the sizing program (days x the period's share), in MWh/yr."""
-    out = dict.fromkeys(values, 0.0)
-    # each run's days and summed period scales, in the order the runs first appear (a run
-    # key names its scenario where there are several)
-    per = prof.periods
-    days: dict[str, float] = {}
-    scales: dict[str, float] = {}
-    for key, d, sc in zip(per["run"].tolist(), per["days_per_year"].tolist(),
-                          per["scale"].tolist(), strict=True):
-        days.setdefault(key, float(d))
-        scales[key] = scales.get(key, 0.0) + float(sc)
-    for run_key, d in days.items():
-        run = prof.runs[run_key]
-        weight = d * (scales[run_key] if run.periodic else 1.0)
-        k = run.dt_s / 3.6e9 * weight
-        for name, f in values.items():
-            out[name] += float(np.sum(f(run))) * k
-    return out
-
-
-def network_energies(prof: ProfileResult) -> dict[str, float]:
-    """What a network simulation draws, returns, burns and loses over a year [MWh/yr]."""
-    return _per_year(prof, {
-        "drawn": lambda r: np.maximum(r.result.p_sub_ac_w, 0.0),
-        "dc_forward": lambda r: np.maximum(r.result.p_sub_w, 0.0),
-        "returned": lambda r: np.maximum(-r.result.p_sub_ac_w, 0.0),
-        "burnt": lambda r: r.result.p_resistor_w,
-        "losses": lambda r: r.result.p_loss_w,
-        "substation_losses": lambda r: r.result.p_sub_ac_w - r.result.p_sub_w,
-        "curtailed": lambda r: r.result.p_curtailed_w,
-        "ess_discharge": lambda r: np.maximum(-r.result.p_ess_w, 0.0)})
-
-
-def _discharge_by_site(prof: ProfileResult) -> dict[str, float]:
-    """ESS discharge per site [MWh/yr] (ESS names are ``ESS SITE``)."""
-    runs = list(prof.runs.values())
-    if not runs or runs[0].model.ess is None:
-        return {}
-    names = runs[0].model.ess.names
-    return _per_year(prof, {n.removeprefix("ESS "): (lambda r, k=k: np.maximum(
-        -r.result.p_ess_w[:, k], 0.0)) for k, n in enumerate(names)})
-
-
-def metered_peaks_kw(prof: ProfileResult, interval_s: float) -> np.ndarray:
-    """Each substation's highest mean power drawn at its AC side over a metering interval
-    [kW], over every scenario and period (a steady-state window repeats, so an interval
-    may wrap around its end; a window shorter than the interval is its own mean)."""
-    peaks = None
-    for run in prof.runs.values():
-        p = np.maximum(run.result.p_sub_ac_w, 0.0)
-        n = max(1, min(len(p), round(interval_s / run.dt_s)))
-        ext = np.concatenate([p, p[:n - 1]]) if run.periodic else p
-        c = np.concatenate([np.zeros((1, p.shape[1])), np.cumsum(ext, axis=0)])
-        top = ((c[n:] - c[:-n]) / n).max(axis=0) / 1e3
-        peaks = top if peaks is None else np.maximum(peaks, top)
-    return np.zeros(0) if peaks is None else peaks
-
-
 def evaluate(study: Study, plan: Plan, baseline: ProfileResult | None = None,
              keep: bool = False, progress: ProgressLike = None,
              sites: pd.DataFrame | None = None, near: Plan | None = None
@@ -370,17 +311,17 @@ def evaluate(study: Study, plan: Plan, baseline: ProfileResult | None = None,
     # is reported apart
     bonded = bonded_study(study, [e.site for e in plan.ess])
     if bonded is not study:
-        e_base = network_energies(base)
+        e_base = base.annual.network_energies
         base = profile_cached(bonded, sites,
                               progress=prefixed(progress, "without the plan, ESS sites bonded"))
-        bonding = e_base["drawn"] - network_energies(base)["drawn"]
+        bonding = e_base["drawn"] - base.annual.network_energies["drawn"]
     else:
         bonding = 0.0
-    e0, e1 = network_energies(base), network_energies(with_plan)
+    e0, e1 = base.annual.network_energies, with_plan.annual.network_energies
     drawn_fall = e0["drawn"] - e1["drawn"]
     returned = e1["returned"] - e0["returned"]
     saving = (econ.price * drawn_fall + econ.export_price * returned) * 1e3   # EUR/yr
-    discharged = _discharge_by_site(with_plan) if not plan.is_empty else {}
+    discharged = results.discharge_by_site_mwh(with_plan) if not plan.is_empty else {}
     techs = {t.name: t for t in study.sizing.technologies}
     capital = om = annualised = 0.0
     for inv in plan.inverters:
@@ -404,7 +345,8 @@ def evaluate(study: Study, plan: Plan, baseline: ProfileResult | None = None,
         # the metered peak of each substation, signed: a plan that raises a substation's
         # peak (power taken from powering trains is drawn again) pays for it
         interval = study.sizing.demand_interval_min * 60.0
-        peak0, peak1 = metered_peaks_kw(base, interval), metered_peaks_kw(with_plan, interval)
+        peak0 = results.metered_peaks_kw(base, interval)
+        peak1 = results.metered_peaks_kw(with_plan, interval)
         peak_fall = float(np.sum(peak0 - peak1))
         demand = econ.demand_charge * peak_fall
     saving += demand

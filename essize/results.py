@@ -54,10 +54,25 @@ def days_per_year(prof: ProfileResult) -> float:
     return float(prof.scenarios["days_per_year"].sum())
 
 
+def window_weights(prof: ProfileResult) -> dict[tuple[str, str], list[tuple[str, float]]]:
+    """The windows each run stands for and how often each recurs a year [1/yr], by
+    (scenario, run key) in the order of ``prof.periods``: a steady-state run is one window
+    per period it serves, ``(period, d_s x scale_p)``; a whole-day run is one window,
+    ``("day", d_s)``. The sizing program's windows (:func:`essize.sizing.profile_windows`)
+    and the network-in-the-loop probe weigh their steps with these."""
+    out: dict[tuple[str, str], list[tuple[str, float]]] = {}
+    for (scenario, run_key), rows in prof.periods.groupby(["scenario", "run"], sort=False):
+        days = float(rows["days_per_year"].iloc[0])
+        out[(str(scenario), str(run_key))] = (
+            [(str(row.period), days * row.scale) for row in rows.itertuples()]
+            if prof.runs[run_key].periodic else [("day", days)])
+    return out
+
+
 def year_weights(prof: ProfileResult) -> dict[str, float]:
     """How many times a year each run's steps recur [1/yr], by run key, in the order the
-    runs first appear: d_s x the summed period scales of a steady-state window, d_s for a
-    whole-day run (the module docstring)."""
+    runs first appear: d_s x the summed period scales of a steady-state window (the sum of
+    its windows' weights, :func:`window_weights`, factored), d_s for a whole-day run."""
     per = prof.periods
     days: dict[str, float] = {}
     scales: dict[str, float] = {}

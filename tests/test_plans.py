@@ -15,7 +15,8 @@ from essize import session
 from essize.cli import app
 from essize.config import validate_study
 from essize.errors import ConfigError
-from essize.plans import EssPlan, InverterPlan, Plan, evaluate, metered_peaks_kw, plan_of
+from essize.plans import EssPlan, InverterPlan, Plan, evaluate, plan_of
+from essize.results import metered_peaks_kw
 from essize.session import Session
 from tests.helpers import assert_usage_error, line_of, write
 from tests.helpers_line import problem_at

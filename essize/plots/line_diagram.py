@@ -13,39 +13,13 @@ from essize.plots.style import WIDTH_IN, amount, study_name, thousands
 
 
 def chosen_devices(result, alternative: str | None = None) -> pd.DataFrame:
-    """The devices of a sizing alternative (default the best): one row per site and device,
-    ``site``, ``km``, ``device`` ("ESS" or "inverter"), ``technology``, ``energy_kwh``,
-    ``power_kw``, ``inverter_kw`` and the controller thresholds of the plan
-    (``charge_above_v``, ``discharge_below_v``, ``inverter_on_v``) [V]. Sizes below
-    :data:`essize.sizing.ZERO_KWH` / :data:`~essize.sizing.ZERO_KW` (the program's numerical
-    noise) are no device. Empty without a sizing block or for an alternative that invests
-    in nothing."""
-    from essize.profiles import candidate_sites
-    from essize.sizing import ZERO_KW, ZERO_KWH, controller_thresholds
+    """The devices of a sizing alternative (default the best) as a table
+    (:meth:`essize.sizing.SizingResult.devices`); empty without a sizing block."""
+    if result.sizing is None:
+        from essize.sizing.study import DEVICE_COLUMNS
 
-    cols = ["site", "km", "device", "technology", "energy_kwh", "power_kw", "inverter_kw",
-            "charge_above_v", "discharge_below_v", "inverter_on_v"]
-    sz = result.sizing
-    if sz is None:
-        return pd.DataFrame(columns=cols)
-    alt = sz.alternatives[alternative or sz.best]
-    km = candidate_sites(result.study).set_index("site")["km"]
-    charge, discharge, on_v = alt.thresholds or controller_thresholds(result.study)
-    rows = []
-    for site, sol in alt.sites.items():
-        for tech, e, p in zip(sol.techs, sol.energy_kwh, sol.power_kw, strict=True):
-            if e >= ZERO_KWH or p >= ZERO_KW:
-                rows.append({"site": site, "km": float(km[site]), "device": "ESS",
-                             "technology": tech, "energy_kwh": float(e), "power_kw": float(p),
-                             "inverter_kw": 0.0, "charge_above_v": charge,
-                             "discharge_below_v": discharge, "inverter_on_v": float("nan")})
-        if sol.inverter_kw >= ZERO_KW:
-            rows.append({"site": site, "km": float(km[site]), "device": "inverter",
-                         "technology": "inverter", "energy_kwh": 0.0, "power_kw": 0.0,
-                         "inverter_kw": float(sol.inverter_kw),
-                         "charge_above_v": float("nan"), "discharge_below_v": float("nan"),
-                         "inverter_on_v": on_v})
-    return pd.DataFrame(rows, columns=cols)
+        return pd.DataFrame(columns=DEVICE_COLUMNS)
+    return result.sizing.devices(alternative)
 
 
 def device_text(row) -> str:

@@ -3,7 +3,7 @@ joined into one.
 
 A demand charge is paid on each substation's metered peak: the highest mean of the power
 it draws at its AC side over a metering interval (``sizing.demand_interval_min``, 15 min
-by default), as :func:`essize.plans.metered_peaks_kw` measures it. Devices at several
+by default), as :func:`essize.results.metered_peaks_kw` measures it. Devices at several
 sites lower the same substation's draw (or raise it: power taken from a powering train is
 drawn again), so with a demand charge the sites' programs of the loop
 (:class:`essize.sizing.SiteProgram` with the network's values,

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from essize import results
 from essize.config import Study, scenario_study, study_with
 from essize.network import NetworkModel, NetworkRun, simulate_fleet
 from essize.profiles import ProfileResult, timetable_cached
@@ -137,7 +138,7 @@ def probe_windows(study: Study, base: ProfileResult, runs: dict[str, NetworkRun]
     subs = [s.name for s in study.supply.substations]
     out: dict[str, list[dict[str, Any]]] = {label: [] for label in labels}
     meters: list[MeterWindow] = []
-    for (scenario, run_key), rows in base.periods.groupby(["scenario", "run"], sort=False):
+    for (scenario, run_key), weights in results.window_weights(base).items():
         b, q = base.runs[run_key], runs[run_key]
         res = q.result
         names = q.model.ess.names if q.model.ess is not None else ()
@@ -154,9 +155,6 @@ def probe_windows(study: Study, base: ProfileResult, runs: dict[str, NetworkRun]
         discharged = sum(f[1] for f in flows.values())
         alpha, delta = step_factors(_drawn_w(b) - _drawn_w(q), absorbed, discharged,
                                     ac_per_dc)
-        days = float(rows["days_per_year"].iloc[0])
-        weights = ([(row.period, days * row.scale) for row in rows.itertuples()]
-                   if q.periodic else [("day", days)])
         flows = {k: (np.where(a > FLOW_EPS_W, a, 0.0), np.where(g > FLOW_EPS_W, g, 0.0))
                  for k, (a, g) in flows.items()}
         meter = meter_window(b.result.p_sub_ac_w, res.p_sub_ac_w,

@@ -28,7 +28,7 @@ from essize.sizing.cache import solve_cached
 from essize.sizing.coupling import couple
 from essize.sizing.economics import Economics
 from essize.sizing.program import DEFAULT_SOLVER
-from essize.sizing.solution import SiteSolution, no_investment
+from essize.sizing.solution import ZERO_KW, ZERO_KWH, SiteSolution, no_investment
 from essize.sizing.thresholds import controller_thresholds
 from essize.sizing.trials import Coupled
 from essize.sizing.verification import supply_energy, verify_coupled, verify_sizing
@@ -42,6 +42,11 @@ BEST_TIE_EUR = 1.0   # alternatives within this of each other a year are a tie [
 # The study: alternatives, report, verification
 
 
+#: the columns of :meth:`SizingResult.devices`
+DEVICE_COLUMNS = ["site", "km", "device", "technology", "energy_kwh", "power_kw",
+                  "inverter_kw", "charge_above_v", "discharge_below_v", "inverter_on_v"]
+
+
 @dataclass(frozen=True)
 class SizingResult:
     study: Study
@@ -53,6 +58,33 @@ class SizingResult:
     profiles: ProfileResult = field(repr=False)
     verified: ProfileResult | None = field(repr=False, default=None)  # with the devices
     coupled: dict[str, Coupled] | None = field(repr=False, default=None)   # sizing.coupling
+
+    def devices(self, alternative: str | None = None) -> pd.DataFrame:
+        """The devices of an alternative (default the best): one row per site and device,
+        ``site``, ``km``, ``device`` ("ESS" or "inverter"), ``technology``, ``energy_kwh``,
+        ``power_kw``, ``inverter_kw`` and the controller thresholds of the plan
+        (``charge_above_v``, ``discharge_below_v``, ``inverter_on_v``) [V]. Sizes below
+        :data:`ZERO_KWH` / :data:`ZERO_KW` (the program's numerical noise) are no device.
+        Empty for an alternative that invests in nothing."""
+        alt = self.alternatives[alternative or self.best]
+        km = candidate_sites(self.study).set_index("site")["km"]
+        charge, discharge, on_v = alt.thresholds or controller_thresholds(self.study)
+        rows = []
+        for site, sol in alt.sites.items():
+            for tech, e, p in zip(sol.techs, sol.energy_kwh, sol.power_kw, strict=True):
+                if e >= ZERO_KWH or p >= ZERO_KW:
+                    rows.append({"site": site, "km": float(km[site]), "device": "ESS",
+                                 "technology": tech, "energy_kwh": float(e),
+                                 "power_kw": float(p), "inverter_kw": 0.0,
+                                 "charge_above_v": charge, "discharge_below_v": discharge,
+                                 "inverter_on_v": float("nan")})
+            if sol.inverter_kw >= ZERO_KW:
+                rows.append({"site": site, "km": float(km[site]), "device": "inverter",
+                             "technology": "inverter", "energy_kwh": 0.0, "power_kw": 0.0,
+                             "inverter_kw": float(sol.inverter_kw),
+                             "charge_above_v": float("nan"), "discharge_below_v": float("nan"),
+                             "inverter_on_v": on_v})
+        return pd.DataFrame(rows, columns=DEVICE_COLUMNS)
 
     def table(self) -> pd.DataFrame:
         """One row per alternative and site (and a total row per alternative)."""
@@ -104,9 +136,7 @@ class SizingResult:
     def burnt_mwh_per_year(self) -> float:
         """Energy burnt in braking resistors without any device [MWh/yr]: the ceiling of
         what any alternative can recover."""
-        eb = self.profiles.energy_balance()          # per average service day [kWh]
-        days = float(self.profiles.scenarios["days_per_year"].sum())
-        return eb["resistor_kwh"] * days / 1e3
+        return self.profiles.annual.burnt_mwh_per_year
 
 
 def _thresholds_dict(study: Study, alt: AlternativeResult) -> dict[str, float]:

@@ -6,7 +6,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from essize.config import Study
-from essize.plans import PlanEvaluation, evaluate, network_energies, plan_of
+from essize.plans import PlanEvaluation, evaluate, plan_of
 from essize.profiles import ProfileResult
 
 if TYPE_CHECKING:
@@ -20,7 +20,7 @@ def supply_energy(prof: ProfileResult) -> tuple[float, float, float]:
     """Energy the substations draw at their AC side [MWh/yr] (their DC output plus
     their own losses), energy the inverters return to it (after their losses) and the
     substations' forward DC output [MWh/yr], each window weighted as in the program."""
-    e = network_energies(prof)
+    e = prof.annual.network_energies
     return e["drawn"], e["returned"], e["dc_forward"]
 
 

@@ -20,6 +20,8 @@ import numpy as np
 import pandas as pd
 import scipy.sparse as sp
 
+from essize import results
+
 if TYPE_CHECKING:
     from essize.profiles import ProfileResult
 
@@ -109,18 +111,19 @@ def profile_windows(prof: ProfileResult) -> dict[str, list[dict[str, Any]]]:
     out: dict[str, list[dict[str, Any]]] = {s: [] for s in prof.sites["site"]}
     table = prof.profiles
     blocks = table.groupby(["scenario", "period"], sort=False).indices
+    weights = results.window_weights(prof)
     for (scenario, run_key), rows in prof.periods.groupby(["scenario", "run"], sort=False):
         run = prof.runs[run_key]
-        days = float(rows["days_per_year"].iloc[0])
+        windows = weights[(str(scenario), str(run_key))]
         if run.periodic:
-            for row in rows.itertuples():
-                at = blocks.get((scenario, row.period), np.zeros(0, dtype=int))
-                _add_windows(out, table.iloc[at], scenario, row.period, days * row.scale,
-                             run.dt_s, True)
+            for period, weight in windows:
+                at = blocks.get((scenario, period), np.zeros(0, dtype=int))
+                _add_windows(out, table.iloc[at], scenario, period, weight, run.dt_s, True)
         else:   # a day run: the whole day is one window (it empties overnight anyway)
             mine = table[table["scenario"] == scenario]
             block = mine[mine["period"].isin(rows["period"])].drop_duplicates(["site", "t_s"])
-            _add_windows(out, block, scenario, "day", days, run.dt_s, False)
+            ((_, weight),) = windows
+            _add_windows(out, block, scenario, "day", weight, run.dt_s, False)
     return out
 
 
@@ -144,7 +147,7 @@ def interval_matrix(n_all: int, n: int, periodic: bool) -> sp.csr_matrix:
     intervals of ``n`` steps [-]. The meter's clock is not known, so the intervals start
     every 1 / ``INTERVAL_PHASES`` of an interval; a periodic window's intervals wrap
     around its end (it repeats), a day's do not (its last interval ends at its end); a
-    window shorter than an interval is its own mean (as :func:`essize.plans.metered_peaks_kw`
+    window shorter than an interval is its own mean (as :func:`essize.results.metered_peaks_kw`
     measures it)."""
     if n_all <= n:
         return sp.csr_matrix(np.full((1, max(n_all, 1)), 1.0 / max(n_all, 1))[:, :n_all])
