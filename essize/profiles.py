@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from essize import cache, results, session
+from essize import disk_cache, results, session
 from essize.config import Study, scenario_study
 from essize.network import (
     BALANCE_KEYS,
@@ -250,7 +250,7 @@ def physics_key(study: Study, sites: pd.DataFrame | None = None) -> tuple:
 
 
 # the modules (and packages) of essize a timetable is computed by: their source is part
-# of its key in the on-disk cache (essize.cache)
+# of its key in the on-disk cache (essize.disk_cache)
 TIMETABLE_MODULES = ("__init__", "config", "driving", "dynamics", "effort", "errors", "line",
                      "timetable")
 
@@ -261,13 +261,13 @@ def timetable_cached(study: Study) -> TimetableResult:
     on the supply (the network meets or curtails their demand), so the plans the sizing
     simulates reuse the study's timetable, and so does a scenario that changes only the
     supply (an outage). A scenario's own changes are already in its study. Kept in this
-    process and, across processes, in the on-disk cache (:mod:`essize.cache`: the same
+    process and, across processes, in the on-disk cache (:mod:`essize.disk_cache`: the same
     inputs, and the source of :data:`TIMETABLE_MODULES`); returned with this study."""
     text, key = _key_text(study, _TIMETABLE_EXCLUDED)
     kept = session.current().timetables
     result = kept.get(key)
     if result is None:
-        result = cache.cached("timetable", text, TIMETABLE_MODULES, lambda: timetable(study))
+        result = disk_cache.cached("timetable", text, TIMETABLE_MODULES, lambda: timetable(study))
         kept.put(key, result)
     # computed for (or read from the disk for) another study with the same inputs
     return result if result.study is study else dataclasses.replace(result, study=study)

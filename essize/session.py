@@ -4,7 +4,7 @@ A :class:`Session` holds the in-memory caches of the library: the latest profile
 simulations) by their physics key, the studies' key texts, the timetables, the scenario
 studies and the sizing's site programs. Each is a bounded :class:`LruCache`: the least
 recently used entry goes first. Nothing else in essize keeps results between calls (the
-on-disk timetable cache, :mod:`essize.cache`, is a folder the user owns).
+on-disk timetable cache, :mod:`essize.disk_cache`, is a folder the user owns).
 
 The library reads the *current* session (:func:`current`): by default one per process,
 made at import. A notebook or a test that wants to start afresh clears it

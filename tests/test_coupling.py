@@ -479,8 +479,8 @@ def test_alternatives_outside_the_loop_solved_beside_it_are_the_nearest_site_one
 
 def test_a_loaded_inverter_program_equals_one_built_for_its_data() -> None:
     """The coupling loop's inverter programs are built once per site and capacity, and
-    each probe's data loaded into them (essize.sizing.cache.ProgramCache.loaded): solved for a
-    second data set (fewer surplus steps than the first, in the same capacity), the
+    each probe's data loaded into them (essize.sizing.program_cache.ProgramCache.loaded):
+    solved for a second data set (fewer surplus steps than the first, in the same capacity), the
     loaded program gives the sizes and flows of a program built for those data; data
     beyond its capacity are refused."""
     from essize.sizing import Bounds, ProgramCache, SiteData, SiteProgram

@@ -713,7 +713,7 @@ def test_a_screened_site_builds_no_program(monkeypatch) -> None:
     """solve_cached: where the screen proves nothing pays, no program is built (that is
     the time it saves), and the solution is the screen's; where it cannot, the program
     is built and solved."""
-    from essize.sizing.cache import ProgramCache, solve_cached
+    from essize.sizing.program_cache import ProgramCache, solve_cached
 
     t = tech()
     key = ("screen-test", None)

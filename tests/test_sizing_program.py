@@ -1,5 +1,5 @@
 """The site program by its families of constraints (essize.sizing.program), the programs a
-session keeps (essize.sizing.cache) and the package's names (essize.sizing).
+session keeps (essize.sizing.program_cache) and the package's names (essize.sizing).
 
 Hand case: the pulse of tests/test_sizing.py (one window repeated W times a year, a surplus
 pulse of S kW for tau_s s, later a demand of Q kW for tau_q s): with free storage of one
@@ -22,8 +22,8 @@ import pytest
 import essize.sizing as sizing
 from essize import session
 from essize.session import Session
-from essize.sizing.cache import ProgramCache, current_programs, solve_cached
 from essize.sizing.program import FAMILIES, Bounds, SiteProgram
+from essize.sizing.program_cache import ProgramCache, current_programs, solve_cached
 from essize.sizing.solution import SiteSolution, no_investment
 from tests.test_sizing import RTOL, S_KW, TAU_S, W, econ, pulse, random_site, tech
 
@@ -140,7 +140,7 @@ def test_a_site_solution_is_built_by_keywords() -> None:
 
 
 # --------------------------------------------------------------------------------------
-# the programs kept (essize.sizing.cache)
+# the programs kept (essize.sizing.program_cache)
 
 
 def _solve(cache: ProgramCache | None, e=None) -> SiteSolution:

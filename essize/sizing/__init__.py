@@ -7,7 +7,7 @@
   function per family of constraints, written out in its docstring;
 - :mod:`essize.sizing.solution`: one site's optimum, and the solution that invests nothing;
 - :mod:`essize.sizing.screen`: the small program that proves where no ESS pays;
-- :mod:`essize.sizing.cache`: the compiled programs a process keeps, and the jobs that
+- :mod:`essize.sizing.program_cache`: the compiled programs a process keeps, and the jobs that
   solve them;
 - :mod:`essize.sizing.joint`: the sites' programs joined by the substations' metered peaks
   (a demand charge with the network in the loop);
@@ -37,7 +37,6 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from essize.sizing.alternative import AlternativeResult
-    from essize.sizing.cache import PROGRAM_CACHE_SIZE, ProgramCache, current_programs
     from essize.sizing.economics import (
         N_PLANES,
         RATE_ZERO,
@@ -53,6 +52,7 @@ if TYPE_CHECKING:
         Bounds,
         SiteProgram,
     )
+    from essize.sizing.program_cache import PROGRAM_CACHE_SIZE, ProgramCache, current_programs
     from essize.sizing.solution import ZERO_KW, ZERO_KWH, SiteSolution, no_investment
     from essize.sizing.study import BEST_TIE_EUR, SizingResult, size, sizing_sites
     from essize.sizing.thresholds import controller_thresholds
@@ -67,13 +67,14 @@ _HOME = {
                      "SiteProgram"), "program"),
     **dict.fromkeys(("ZERO_KW", "ZERO_KWH", "SiteSolution", "no_investment"), "solution"),
     **dict.fromkeys(("SiteData", "profile_windows"), "windows"),
-    **dict.fromkeys(("PROGRAM_CACHE_SIZE", "ProgramCache", "current_programs"), "cache"),
+    **dict.fromkeys(("PROGRAM_CACHE_SIZE", "ProgramCache", "current_programs"),
+                   "program_cache"),
     "AlternativeResult": "alternative",
     "controller_thresholds": "thresholds",
     **dict.fromkeys(("supply_energy", "verify_sizing"), "verification"),
     **dict.fromkeys(("BEST_TIE_EUR", "SizingResult", "size", "sizing_sites"), "study"),
 }
-_SUBMODULES = ("alternative", "cache", "coupling", "economics", "joint", "probe", "program",
+_SUBMODULES = ("alternative", "coupling", "economics", "joint", "probe", "program", "program_cache",
                "screen", "search", "solution", "study", "thresholds", "trials",
                "verification", "windows")
 

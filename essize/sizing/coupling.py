@@ -104,7 +104,6 @@ from essize.plans import PlanEvaluation, bonded_study, evaluate, plan_of
 from essize.profiles import ProfileResult, profile_cached
 from essize.progress import NO_PROGRESS, Progress, ProgressLike, as_progress
 from essize.sizing.alternative import AlternativeResult
-from essize.sizing.cache import solve_site
 from essize.sizing.economics import Economics
 from essize.sizing.joint import MeterWindow, solve_joint
 from essize.sizing.probe import (
@@ -117,6 +116,7 @@ from essize.sizing.probe import (
     site_scales,
 )
 from essize.sizing.program import Bounds, SiteProgram
+from essize.sizing.program_cache import solve_site
 from essize.sizing.search import SEARCH_ROUNDS, local_search
 from essize.sizing.solution import SiteSolution, no_investment
 from essize.sizing.thresholds import (

@@ -76,7 +76,7 @@ Exact reductions (no approximation): steps with s' = q' = 0 change nothing (no s
 discharge) and are dropped; the program is solved in MW, MWh and kEUR (plain kW, kWh and
 EUR make interior-point solvers stall). Built once per site with ``cp.Parameter``s for all
 data, prices, costs, efficiencies and bounds, so the alternatives and sweeps re-solve
-without rebuilding (the compiled programs a session keeps: :mod:`essize.sizing.cache`).
+without rebuilding (the compiled programs a session keeps: :mod:`essize.sizing.program_cache`).
 The site's data and its windows are :mod:`essize.sizing.windows`; the screen that proves
 where no ESS pays before a program is built, :mod:`essize.sizing.screen`.
 """
@@ -405,7 +405,7 @@ class SiteProgram:
     storage variables). An inverter's program with the network's values can hold its
     data as parameters too, over ``capacity`` steps (the steps beyond the data's offer
     nothing), and :meth:`load` another data set of the site into it: the coupling loop
-    builds it once per site (:meth:`essize.sizing.cache.ProgramCache.loaded`).
+    builds it once per site (:meth:`essize.sizing.program_cache.ProgramCache.loaded`).
 
     ``families``: each family's constraints by name (the module docstring), in the order
     the program holds them; ``objective_terms``: its costs, values and demand charge.

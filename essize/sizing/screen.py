@@ -6,7 +6,7 @@ building and solving their programs is most of the sizing's time. The screen is 
 relaxation of the site's program by runs (:func:`screened`): a cone, whose minimum over
 unit sizes is 0 exactly where no small ESS gains. Where it proves that, the site's solution
 is to invest nothing at the program's objective without a device; elsewhere the full
-program is solved (:func:`essize.sizing.cache.solve_cached`).
+program is solved (:func:`essize.sizing.program_cache.solve_cached`).
 """
 
 from __future__ import annotations

@@ -24,10 +24,10 @@ from essize.profiles import (
 )
 from essize.progress import Progress, ProgressLike, as_progress
 from essize.sizing.alternative import AlternativeResult
-from essize.sizing.cache import solve_cached
 from essize.sizing.coupling import couple
 from essize.sizing.economics import Economics
 from essize.sizing.program import DEFAULT_SOLVER
+from essize.sizing.program_cache import solve_cached
 from essize.sizing.solution import ZERO_KW, ZERO_KWH, SiteSolution, no_investment
 from essize.sizing.thresholds import controller_thresholds
 from essize.sizing.trials import Coupled
@@ -263,7 +263,7 @@ def size(study: Study, solver: str = DEFAULT_SOLVER, verify: bool = True,
 @dataclass
 class _SitePrograms:
     """The nearest-site programs of a study's alternatives (every candidate site's, on the
-    local cores: :func:`essize.sizing.cache.solve_cached`); the solutions and site data
+    local cores: :func:`essize.sizing.program_cache.solve_cached`); the solutions and site data
     gathered in ``results`` and ``site_data`` per alternative, the solver's statistics in
     ``stats``."""
 

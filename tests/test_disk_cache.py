@@ -1,4 +1,4 @@
-"""The on-disk cache of timetables (essize.cache, profiles.timetable_cached): what it
+"""The on-disk cache of timetables (essize.disk_cache, profiles.timetable_cached): what it
 reads back equals what is computed, a changed input or code misses, an unreadable,
 truncated or foreign entry is ignored and rewritten, and ESSIZE_CACHE=0 / --no-cache
 neither reads nor writes."""
@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
-from essize import cache, profiles, session
+from essize import disk_cache, profiles, session
 from essize.cli import app
 from essize.config import load_study, study_with, validate_study
 from essize.session import Session
@@ -106,10 +106,10 @@ def test_changed_input_misses(on_disk, calls):
 
 
 def test_changed_code_misses(on_disk, monkeypatch):
-    key = cache.key_of("timetable", "{}", profiles.TIMETABLE_MODULES)
-    monkeypatch.setattr(cache, "code_digest", lambda modules: "edited source")
-    assert cache.key_of("timetable", "{}", profiles.TIMETABLE_MODULES) != key
-    assert cache.key_of("timetable", "{}", ("timetable",)) != key
+    key = disk_cache.key_of("timetable", "{}", profiles.TIMETABLE_MODULES)
+    monkeypatch.setattr(disk_cache, "code_digest", lambda modules: "edited source")
+    assert disk_cache.key_of("timetable", "{}", profiles.TIMETABLE_MODULES) != key
+    assert disk_cache.key_of("timetable", "{}", ("timetable",)) != key
 
 
 @pytest.mark.parametrize("damage", ["garbage", "truncated", "foreign key", "not a tuple",
@@ -179,11 +179,11 @@ def test_unwritable_folder_only_computes(tmp_path, monkeypatch, calls):
 
 def test_written_atomically_and_bounded(on_disk):
     for i in range(4):
-        assert cache.store("thing", f"{i:064d}", np.zeros(1000 + i)) is not None
+        assert disk_cache.store("thing", f"{i:064d}", np.zeros(1000 + i)) is not None
     assert not list(on_disk.glob("*.tmp"))             # no temporary file left
-    np.testing.assert_array_equal(cache.load("thing", f"{2:064d}"), np.zeros(1002))
+    np.testing.assert_array_equal(disk_cache.load("thing", f"{2:064d}"), np.zeros(1002))
     size = entries(on_disk)[0].stat().st_size
-    cache._trim(on_disk, max_bytes=2 * size + size // 2)
+    disk_cache._trim(on_disk, max_bytes=2 * size + size // 2)
     assert len(entries(on_disk)) == 2
 
 
