@@ -1,10 +1,12 @@
-"""The structured linear solve (essize.chains) against a dense solve of the same matrix."""
+"""The structured linear solve (essize.network.linsolve) against a dense solve of the same
+matrix."""
 
 import numpy as np
 import pytest
 
 from essize import network as net
-from essize.chains import Chains, subset
+from essize.network import stacks
+from essize.network.linsolve import Chains, conductance_matrix, subset
 
 RTOL = 1e-10  # both are direct solves of a well-conditioned system: rounding only
 
@@ -27,7 +29,7 @@ def test_chain_solve_equals_dense_solve(n_sub: int, seed: int) -> None:
     x = rng.uniform(-500, 27500, (n_steps, n_tr))
     x[:, :3] = m.x_m[0]                                 # trains exactly at a bonded node
     track = rng.integers(0, 3, (n_steps, n_tr))         # 2 = out of service
-    g = net._conductance_matrix(m, x, track)
+    g = conductance_matrix(m, x, track)
     n = n_sub + n_tr
     d = rng.uniform(0.1, 50.0, (n_steps, n))
     rhs = rng.normal(0.0, 100.0, (n_steps, n))
@@ -67,7 +69,9 @@ def test_dense_and_chain_newton_agree() -> None:
     x = np.where(on, fleet.km * 1e3, model.x_m[0])[:120]
     track = np.where(on, np.where(fleet.direction < 0, 1, 0), net.IDLE_TRACK)[:120]
     p = np.where(on, fleet.p_elec_kw * 1e3, 0.0)[:120]
-    fast = net._solve_chunk(model, x, track, p, 1e-6, 100, 0, None, None)
-    slow = net._solve_chunk(model, x, track, p, 1e-6, 100, 0, None, None, dense=True)
+    fast = stacks.solve_chunk(model, x, track, p, 1e-6, 100, 0, None, None,
+                              compiled=net.Solver().compiled)
+    slow = stacks.solve_chunk(model, x, track, p, 1e-6, 100, 0, None, None, compiled=False,
+                              dense=True)
     np.testing.assert_allclose(fast.v_train_v, slow.v_train_v, rtol=1e-9)
     np.testing.assert_allclose(fast.p_sub_w, slow.p_sub_w, rtol=1e-6, atol=1e-3)

@@ -1,9 +1,9 @@
-"""The compiled per-step network kernel (essize._netkernel) against the batched NumPy
-iteration it replaces (network.reference_path()), and the storage paths (one ESS:
-network._solve_storage_one; several: every state of charge followed step by step) against
-the general storage solver: random stacks with every device, the example metro's day,
-saturating storage, a cyclic state of charge (one ESS and four) and a long low-voltage
-event that empties the storage part-way through.
+"""The compiled per-step network kernel (essize.network.kernel, Solver(compiled=True))
+against the batched NumPy iteration it replaces (Solver(compiled=False)), and the storage
+paths (one ESS: storage.solve_storage_one; several: every state of charge followed step by
+step) against the general storage solver: random stacks with every device, the example
+metro's day, saturating storage, a cyclic state of charge (one ESS and four) and a long
+low-voltage event that empties the storage part-way through.
 
 The solver stops when a step's largest update is below 1e-6 V; both paths run the same
 iteration (the same laws, decisions and warm starts), so their voltages agree to rounding:
@@ -13,37 +13,40 @@ agree to the solver's tolerance (1e-6 V; energies to 1e-9 of the capacity).
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 
 import numpy as np
 import pytest
 
-from essize import _netkernel, network
+from essize import network
 from essize.config import load_study, study_with
-from essize.network import NetworkModel, simulate_fleet, solve
+from essize.errors import ConvergenceError
+from essize.network import (
+    NetworkModel,
+    Solver,
+    jit,
+    simulate_fleet,
+    solve,
+    stacks,
+    storage,
+)
 from essize.timetable import timetable
 from tests.helpers_line import EXAMPLE
 from tests.helpers_network import ess_model, two_substations
 
-pytestmark = pytest.mark.skipif(not _netkernel.AVAILABLE,
+pytestmark = pytest.mark.skipif(not jit.AVAILABLE,
                                 reason="numba is not installed: no compiled kernel")
 
 V_SAME = 1e-9        # the same iteration: rounding only [V]
 V_SOLVER = 1e-6      # the same solutions from different starts [V]
 
 
+COMPILED, REFERENCE = Solver(compiled=True), Solver(compiled=False)
+
+
 def both(fn):
-    """``fn()`` with the compiled kernel and with the NumPy reference."""
-    fast = fn()
-    with network.reference_path():
-        ref = fn()
-    return fast, ref
-
-
-@contextlib.contextmanager
-def _nothing():
-    yield
+    """``fn(solver)`` with the compiled kernel and with the NumPy reference."""
+    return fn(COMPILED), fn(REFERENCE)
 
 
 def _random_model(rng: np.random.Generator, n_sub: int, reversible: bool,
@@ -83,8 +86,11 @@ def test_kernel_equals_the_numpy_iteration_on_random_stacks(seed: int, reversibl
     caps = None
     if ess:
         caps = np.broadcast_to(np.array([[1e6, 1e6], [0.0, 5e5]]), (n_steps, 2, 2))
-    solve_ = network._solve_chunk
-    fast, ref = both(lambda: solve_(m, x, track, p, 1e-6, 100, 0, None, caps))
+
+    def solve_(s, **kw):
+        return stacks.solve_chunk(m, x, track, p, 1e-6, 100, 0, None, caps,
+                                  compiled=s.compiled, **kw)
+    fast, ref = both(solve_)
     np.testing.assert_allclose(fast.v_nodes, ref.v_nodes, rtol=0, atol=V_SAME)
     np.testing.assert_allclose(fast.p_loss_w, ref.p_loss_w, rtol=1e-9, atol=1e-3)
     np.testing.assert_allclose(fast.p_sub_w, ref.p_sub_w, rtol=1e-9, atol=1e-3)
@@ -92,26 +98,24 @@ def test_kernel_equals_the_numpy_iteration_on_random_stacks(seed: int, reversibl
     assert np.abs(fast.iterations - ref.iterations).max() <= 1
     assert np.mean(fast.iterations == ref.iterations) > 0.95
     # warm, with the chopper's limit, from those solutions
-    warm_f, warm_r = both(lambda: solve_(m, x, track, p, 1e-6, 100, 0, None, caps,
-                                         v0=ref.v_nodes, clip=True))
+    warm_f, warm_r = both(lambda s: solve_(s, v0=ref.v_nodes, clip=True))
     np.testing.assert_allclose(warm_f.v_nodes, warm_r.v_nodes, rtol=0, atol=V_SAME)
     # cold with the limit (not a path the solver takes): where one fails, the other
     # fails at the same step; where it converges, to the same voltages
     outcomes = []
-    for ctx in (network.reference_path, _nothing):
-        with ctx():
-            try:
-                outcomes.append(solve_(m, x, track, p, 1e-6, 100, 0, None, caps,
-                                       clip=True).v_nodes)
-            except network.ConvergenceError as err:
-                outcomes.append(str(err))
+    for s in (REFERENCE, COMPILED):
+        try:
+            outcomes.append(solve_(s, clip=True).v_nodes)
+        except ConvergenceError as err:
+            outcomes.append(str(err))
     if isinstance(outcomes[0], str):
         assert outcomes[0] == outcomes[1]
     else:
         np.testing.assert_allclose(outcomes[1], outcomes[0], rtol=0, atol=V_SAME)
-    # the warm starts of _two_pass followed in one call
+    # the warm starts of two_pass followed in one call
     x2, t2, p2 = (np.repeat(a, 4, axis=0) for a in (x, track, p))
-    fast, ref = both(lambda: network._two_pass(m, x2, t2, p2, 1e-6, 100, 0, None))
+    fast, ref = both(lambda s: stacks.two_pass(m, x2, t2, p2, 1e-6, 100, 0, None,
+                                               compiled=s.compiled))
     np.testing.assert_allclose(fast.v_nodes, ref.v_nodes, rtol=0, atol=V_SAME)
 
 
@@ -130,8 +134,8 @@ def test_kernel_equals_the_numpy_iteration_on_the_example_day(metro_day) -> None
     sel = (fleet.t_s < t0 + 1800.0) | ((fleet.t_s >= t0 + 3 * 3600.0)
                                        & (fleet.t_s < t0 + 3.5 * 3600.0))
     track = np.where(fleet.direction[sel] < 0, 1, 0)
-    fast, ref = both(lambda: solve(model, fleet.km[sel], track,
-                                   fleet.p_elec_kw[sel] * 1e3, t_s=fleet.t_s[sel]))
+    fast, ref = both(lambda s: solve(model, fleet.km[sel], track,
+                                     fleet.p_elec_kw[sel] * 1e3, t_s=fleet.t_s[sel], solver=s))
     np.testing.assert_allclose(fast.v_nodes, ref.v_nodes, rtol=0, atol=V_SAME)
     eb_f, eb_r = fast.energy_balance(fleet.dt_s), ref.energy_balance(fleet.dt_s)
     for key in network.BALANCE_KEYS:
@@ -143,9 +147,9 @@ def test_kernel_equals_the_numpy_iteration_on_the_example_day(metro_day) -> None
 def test_kernel_names_the_step_that_does_not_converge() -> None:
     m = two_substations()
     p = np.full((5, 1), 2e6)
-    with pytest.raises(network.ConvergenceError, match="time step 3"):
-        network._solve_chunk(m, np.full((5, 1), 900.0), np.zeros((5, 1), dtype=int), p,
-                             1e-30, 1, 3, None, None)
+    with pytest.raises(ConvergenceError, match="time step 3"):
+        stacks.solve_chunk(m, np.full((5, 1), 900.0), np.zeros((5, 1), dtype=int), p,
+                           1e-30, 1, 3, None, None, compiled=True)
 
 
 # --------------------------------------------------------------------------------------
@@ -170,7 +174,7 @@ def _assert_same_storage_run(fast, ref, e_max_j: float) -> None:
 def test_one_ess_walk_equals_the_general_storage_solver(sat_model, start: str) -> None:
     """Drawing, braking, drawing lightly: the storage fills, empties and reopens; the walk
     (open solution, then only the steps it asks for) and the step-by-step kernel
-    (network._solve_storage_seq, what a run solved once takes) give the general solver's
+    (storage.solve_storage_seq, what a run solved once takes) give the general solver's
     run."""
     n = 30
     p = np.concatenate([np.full(n, 2.5e6), np.full(n, -1e6), np.full(n, 0.3e6),
@@ -179,11 +183,10 @@ def test_one_ess_walk_equals_the_general_storage_solver(sat_model, start: str) -
     ess = sat_model.ess
     e0 = {"full": ess.e_max_j, "empty": ess.e_min_j, "half": ess.e0_j}[start]
     cache = network.StepCache(len(p))
-    walk = network._solve_storage_one(sat_model, km * 1e3, track, p, 0.1, 1e-6, 100, None,
-                                      e0, cache, False)
+    walk = storage.solve_storage_one(sat_model, km * 1e3, track, p, 0.1, 1e-6, 100, None,
+                                     e0, cache, False)
     seq = solve(sat_model, km, track, p, dt_s=0.1, e0_j=e0)      # step by step
-    with network.reference_path():
-        ref = solve(sat_model, km, track, p, dt_s=0.1, e0_j=e0)
+    ref = solve(sat_model, km, track, p, dt_s=0.1, e0_j=e0, solver=REFERENCE)
     for fast in (walk, seq):
         _assert_same_storage_run(fast, ref, float(ess.e_max_j[0]))
         assert fast.e_ess_j.max() >= ess.e_max_j[0] * (1 - 1e-9)
@@ -199,7 +202,7 @@ def test_one_ess_with_trains_out_of_service(sat_model) -> None:
     km = np.stack([np.full(n, 0.9), np.full(n, np.nan), np.r_[np.full(20, 1.3),
                                                               np.full(20, np.nan)]], axis=1)
     track = np.zeros_like(p, dtype=int)
-    fast, ref = both(lambda: solve(sat_model, km, track, p, dt_s=0.1))
+    fast, ref = both(lambda s: solve(sat_model, km, track, p, dt_s=0.1, solver=s))
     _assert_same_storage_run(fast, ref, float(sat_model.ess.e_max_j[0]))
     assert np.isnan(fast.v_train_v[:, 1]).all()
 
@@ -278,7 +281,7 @@ def test_laps_round_the_window_equal_the_walk_and_bisection(metro, monkeypatch, 
     monkeypatch.setattr(network.StepCache, "__init__", keep)
     laps = simulate_fleet(m, fleet)
     assert caches[-1].solved_steps <= 1.5 * len(fleet.t_s)
-    monkeypatch.setattr(network, "STORAGE_LAPS", 1)
+    monkeypatch.setattr(storage, "STORAGE_LAPS", 1)
     walk = simulate_fleet(m, fleet)
     ess = m.ess
     for run in (laps, walk):
@@ -321,7 +324,7 @@ def test_storage_emptying_in_a_long_low_voltage_event_is_cyclic(sat_model) -> No
 
 
 def test_numba_is_set_up_without_scipy_linear_algebra() -> None:
-    """_netkernel._import_arraymath: numba's array functions and its registries (what
+    """jit._import_arraymath: numba's array functions and its registries (what
     the first call of a cached kernel loads) without importing scipy.linalg (0.3 s), and
     BLAS still found as numba finds it; SciPy's module imported afterwards is the real
     one, and the stand-in, asked for a name, answers with the real module's. In a fresh
@@ -340,8 +343,8 @@ def test_numba_is_set_up_without_scipy_linear_algebra() -> None:
             "assert arraymath._HAVE_BLAS is True\n"
             "assert 'scipy.linalg' not in sys.modules, 'scipy.linalg'\n"
             "assert 'scipy.linalg.cython_blas' not in sys.modules\n"
-            "from essize import _netkernel\n"
-            "stand_in = _netkernel._BlasStandIn('scipy.linalg.cython_blas')\n"
+            "from essize.network import jit\n"
+            "stand_in = jit._BlasStandIn('scipy.linalg.cython_blas')\n"
             "sys.modules[stand_in.__name__] = stand_in\n"
             "assert isinstance(stand_in.__pyx_capi__, dict)\n"   # asked: the real one answers
             "import scipy.linalg.cython_blas as blas\n"
@@ -387,14 +390,15 @@ def _drive(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 @pytest.mark.parametrize("start", ["initial", "full", "empty"])
 def test_several_ess_step_by_step_equal_the_general_storage_solver(three_ess_model,
                                                                      start: str) -> None:
-    """Three ESS followed through the steps in one compiled call (network._solve_storage_seq)
+    """Three ESS followed through the steps in one compiled call (storage.solve_storage_seq)
     give the general solver's run (stacks by availability, the saturating step again with
     every ESS cut to its room): each ESS fills and empties; the line floats where no train
     draws and no ESS takes a current, and only there."""
     ess = three_ess_model.ess
     e0 = {"initial": ess.e0_j, "full": ess.e_max_j, "empty": ess.e_min_j}[start]
     km, track, p = _drive(30)
-    fast, ref = both(lambda: solve(three_ess_model, km, track, p, dt_s=0.3, e0_j=e0))
+    fast, ref = both(lambda s: solve(three_ess_model, km, track, p, dt_s=0.3, e0_j=e0,
+                                     solver=s))
     for k in range(3):
         np.testing.assert_allclose(fast.e_ess_j[:, k], ref.e_ess_j[:, k], rtol=0,
                                    atol=1e-9 * ess.e_max_j[k])
@@ -449,3 +453,4 @@ def test_several_ess_cyclic_state_of_charge_is_the_window_repeated(metro, v_dis:
     settled = repeated(12, ess.e_min_j)
     np.testing.assert_allclose(settled.e_ess_j[11 * n:], res.e_ess_j, rtol=0,
                                atol=1e-6 * ess.e_max_j[0])
+

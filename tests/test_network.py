@@ -19,17 +19,18 @@ import numpy as np
 import pytest
 import yaml
 
-from essize import network
 from essize.config import Study, load_study, study_with, validate_study
 from essize.errors import ConfigError, ConvergenceError
 from essize.network import (
     CHOPPER_S,
     NetworkModel,
     NetworkResult,
+    Solver,
     rectifier_source,
     shared_steps,
     simulate_fleet,
     solve,
+    stacks,
 )
 from essize.timetable import TimetableResult, timetable
 from tests.helpers import PAPER, write
@@ -654,7 +655,7 @@ def test_storage_steps_reused_by_availability_equal_steps_solved_one_by_one(sat_
                          np.where(e > ess.e_min_j + slack, ess.p_max_w, 0.0)], axis=-1)
         args = (sat_model, km[t:t + 1] * 1e3, track[t:t + 1], p[t:t + 1], 1e-6, 100, t,
                 None)
-        one = network._solve_chunk(*args, caps[None])
+        one = stacks.solve_chunk(*args, caps[None], compiled=Solver().compiled)
         pe = one.p_ess_w[0]
         after = e + np.where(pe > 0, ess.eta_c * pe, pe / ess.eta_d) * dt
         if np.any((after > ess.e_max_j + slack) | (after < ess.e_min_j - slack)):
@@ -662,7 +663,7 @@ def test_storage_steps_reused_by_availability_equal_steps_solved_one_by_one(sat_
             room_d = np.maximum(e - ess.e_min_j, 0.0) * ess.eta_d / dt
             cut = np.stack([np.minimum(ess.p_max_w, room_c), np.minimum(ess.p_max_w, room_d)],
                            axis=-1)
-            one = network._solve_chunk(*args, cut[None])
+            one = stacks.solve_chunk(*args, cut[None], compiled=Solver().compiled)
         assert res.e_ess_j[t, 0] == pytest.approx(e[0], rel=1e-9, abs=1e-3)
         np.testing.assert_allclose(res.v_train_v[t], one.v_train_v[0], atol=1e-5)
         np.testing.assert_allclose(res.p_ess_w[t], one.p_ess_w[0], rtol=1e-7, atol=1e-2)

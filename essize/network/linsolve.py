@@ -1,5 +1,6 @@
-"""Structured solve of the network's Newton systems: two conductor chains (one per track)
-through bonded nodes (substations, ESS), with trains in between.
+"""The structured linear solves of the network's Newton systems, batched over steps (NumPy)
+and per step (compiled), and the dense baseline: two conductor chains (one per track)
+through bonded nodes (substations, ESS, cross bonds), with trains in between.
 
 The iteration matrix is J = L + diag(d): L the Laplacian of the conductor sections, d the
 devices' slopes. A train node touches only its two neighbours on its chain, so the trains
@@ -10,23 +11,42 @@ on the bonded nodes only (block Gaussian elimination, i.e. the Schur complement)
     x_k = y0_k + yL_k x_L + yR_k x_R          for the trains of a path from L to R,
 
 with y0, yL, yR the path's responses to its own right-hand side and to unit voltages at
-its ends. All paths of all steps are solved together, padded to the longest path; the
-reduced systems (one per step, as many unknowns as bonded nodes) are solved densely.
-Trains out of service hang off the first bonded node on a stub and are eliminated the same
-way. The result equals ``np.linalg.solve`` on the dense J (checked in the tests).
+its ends (G. H. Golub, C. F. Van Loan, "Matrix Computations", 4th ed., 2013, sec. 4.3.6,
+tridiagonal systems; block elimination, sec. 3.2.11). Trains out of service hang off the
+first bonded node on a stub and are eliminated the same way. Units: SI (m, S, V, A, W).
 
-Everything that depends only on the trains' positions (the paths, their conductances, the
-scatter patterns) is prepared once per stack of steps in :meth:`Chains.build`, as arrays
-with the step first, so that the steps still iterating are a row selection
-(:func:`subset`). The same structure gives L V (:meth:`Chains.matvec`) and the conductor
-losses sum g dV^2 (:meth:`Chains.losses`) without forming L.
+- Batched (:class:`Chains`, the NumPy reference): all paths of all steps solved together,
+  padded to the longest path; the reduced systems (one per step, as many unknowns as
+  bonded nodes) are solved densely. Everything that depends only on the trains'
+  positions (the paths, their conductances, the scatter patterns) is prepared once per
+  stack of steps in :meth:`Chains.build`, as arrays with the step first, so that the steps
+  still iterating are a row selection (:func:`subset`). The same structure gives L V
+  (:meth:`Chains.matvec`) and the conductor losses sum g dV^2 (:meth:`Chains.losses`)
+  without forming L. The result equals ``np.linalg.solve`` on the dense J (checked in the
+  tests).
+- Per step (:func:`chain_setup`, :func:`chain_matvec`, :func:`chain_losses`,
+  :func:`chain_solve`, compiled for :mod:`essize.network.kernel`): the trains of each
+  track sorted along their chain and eliminated path by path, unpadded; the reduced system
+  on the bonded nodes, which couples only neighbours in chainage order (each path joins
+  two consecutive bonded nodes), is tridiagonal in that order and solved by a second
+  Thomas sweep instead of a dense LU.
+- Dense (:class:`DenseOps`, :func:`conductance_matrix`): the full G per step and
+  ``np.linalg.solve``, the benchmark's baseline and a reference of the tests.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+from essize.network.jit import jit, jit_inline
+from essize.network.laws import section_conductance
+from essize.network.model import IDLE_TRACK, MIN_SPACING_M
+
+if TYPE_CHECKING:
+    from essize.network.model import NetworkModel
 
 
 @dataclass(frozen=True)
@@ -119,8 +139,8 @@ class Chains:
         nodes[rows, paths, length + 1] = np.maximum(right, 0)[None, :]
         with np.errstate(invalid="ignore"):
             dx = np.diff(px, axis=2)
-        g_path = np.where(np.isfinite(dx), 1.0 / (r_ohm_per_m * np.maximum(
-            np.nan_to_num(dx, nan=1.0), min_spacing_m)), 0.0)
+        g_path = np.where(np.isfinite(dx), section_conductance(
+            np.nan_to_num(dx, nan=1.0), r_ohm_per_m, min_spacing_m), 0.0)
         # the tridiagonal systems of the paths, padded with identity rows; the place
         # along the path first, so that the Thomas sweep runs over contiguous slices
         g_k = np.moveaxis(g_path, 2, 0)                              # (M + 1, T, P + 1)
@@ -146,7 +166,8 @@ class Chains:
                                    _scatter(c0 * n_b + a0, n_b * n_b) * both[:, None]]),
                    np.concatenate([_scatter(a0, n_b) * (a >= 0)[:, None],
                                    _scatter(c0, n_b) * (c >= 0)[:, None]]))
-        return cls(n_b, 1.0 / (r_ohm_per_m * min_spacing_m), left, right, scatter,
+        return cls(n_b, section_conductance(min_spacing_m, r_ohm_per_m, min_spacing_m),
+                   left, right, scatter,
                    seg, pos, idle, g_path, nodes, last, length[:, :n_paths + 1], g_l, g_r,
                    np.where(full, g_l, 0.0), np.where(full, g_r, 0.0),
                    np.where(full, 0.0, g_l), base_diag, off,
@@ -268,8 +289,10 @@ def _thomas(diag: np.ndarray, off: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     return dp
 
 
-def subset(chains: Chains, rows: np.ndarray) -> Chains:
-    """The structure of some of the steps."""
+def subset(chains: Chains | DenseOps, rows: np.ndarray) -> Chains | DenseOps:
+    """The structure of some of the steps (row indices or a boolean mask)."""
+    if isinstance(chains, DenseOps):
+        return DenseOps(chains.g[rows], chains.n_bond)
     out = {}
     for f in fields(Chains):
         a = getattr(chains, f.name)
@@ -278,3 +301,284 @@ def subset(chains: Chains, rows: np.ndarray) -> Chains:
                        if rows.dtype == bool
                        else np.take(a, rows, axis=_STEP_AXIS.get(f.name, 0)))
     return Chains(**out)
+
+
+@dataclass(frozen=True)
+class DenseOps:
+    """The conductor Laplacian as dense matrices G (T, n, n): the baseline of the
+    benchmark and the reference of the tests, with the interface of
+    :class:`Chains`."""
+
+    g: np.ndarray
+    n_bond: int
+
+    @property
+    def train_diag(self) -> np.ndarray:
+        """G's diagonal at the trains (T, n_tr) [S]."""
+        return np.einsum("tii->ti", self.g)[:, self.n_bond:]
+
+    def matvec(self, v: np.ndarray) -> np.ndarray:
+        return np.einsum("tij,tj->ti", self.g, v)
+
+    def losses(self, v: np.ndarray) -> np.ndarray:
+        dvv = v[:, :, None] - v[:, None, :]
+        return -0.5 * np.einsum("tij,tij->t", self.g, dvv * dvv)
+
+    def solve(self, d: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        n = self.g.shape[1]
+        jac = self.g.copy()
+        jac[:, np.arange(n), np.arange(n)] += d
+        return np.linalg.solve(jac, rhs[:, :, None])[:, :, 0]
+
+
+def conductance_matrix(model: NetworkModel, x: np.ndarray, track: np.ndarray) -> np.ndarray:
+    """G (steps, n, n): conductor chains of both tracks through the substation nodes."""
+    n_steps, n_tr = x.shape
+    n_sub = model.n_bond
+    n = n_sub + n_tr
+    g_mat = np.zeros((n_steps, n * n))
+    rows = np.arange(n_steps)[:, None]
+    for tr in (0, 1):
+        pos = np.concatenate([np.broadcast_to(model.bond_x_m, (n_steps, n_sub)),
+                              np.where(track == tr, x, np.inf)], axis=1)  # idle: on none
+        order = np.argsort(pos, axis=1, kind="stable")
+        sorted_pos = np.take_along_axis(pos, order, axis=1)
+        a, b = order[:, :-1], order[:, 1:]
+        with np.errstate(invalid="ignore"):  # inf - inf: nodes not on this track
+            dx = np.diff(sorted_pos, axis=1)
+        valid = np.isfinite(dx)
+        g = np.where(valid, section_conductance(np.where(valid, dx, 1.0),
+                                                model.r_track_ohm_per_m, MIN_SPACING_M), 0.0)
+        for i, j, sign in ((a, a, 1.0), (b, b, 1.0), (a, b, -1.0), (b, a, -1.0)):
+            np.add.at(g_mat, (np.broadcast_to(rows, i.shape), i * n + j), sign * g)
+    # trains out of service (track IDLE_TRACK) hang off the first substation on a stub of
+    # MIN_SPACING_M: they carry no current and do not sit in series in a chain
+    g_stub = section_conductance(MIN_SPACING_M, model.r_track_ohm_per_m, MIN_SPACING_M)
+    idle = np.where(track == IDLE_TRACK, g_stub, 0.0)
+    k = n_sub + np.arange(n_tr)
+    g_mat[:, k * n + k] += idle
+    g_mat[:, 0] += idle.sum(axis=1)
+    g_mat[:, k] -= idle
+    g_mat[:, k * n] -= idle
+    return g_mat.reshape(n_steps, n, n)
+
+
+# --------------------------------------------------------------------------------------
+# per step, compiled (essize.network.kernel)
+
+
+@jit
+def chain_setup(  # noqa: C901 - one pass over the chains, kept whole for the compiler
+        x, track, xb, order_b, n_b, r_track, min_m, st, sg, cnt, g_l, g_r, g_dir, sec_a,
+        sec_b, sec_g, idle):
+    """The chains of one step: per track the trains in chainage order (``st``), their
+    segment (``sg``: the number of bonded nodes at or before them), the conductances of
+    the sections left and right of each train (``g_l``, ``g_r``; 0 at a dead end), of the
+    segments without trains (``g_dir``), and every section as (node, node, conductance)
+    for L V and the losses. Returns the number of sections and of idle trains.
+    Conductance of a section: :func:`~essize.network.laws.section_conductance` [S]."""
+    n_tr = len(x)
+    n_sec = 0
+    n_idle = 0
+    for t in range(2):
+        m = 0
+        for j in range(n_tr):
+            if track[j] == t:
+                # insertion by chainage, ties by column (a stable sort)
+                q = m
+                while q > 0 and x[st[t, q - 1]] > x[j]:
+                    st[t, q] = st[t, q - 1]
+                    q -= 1
+                st[t, q] = j
+                m += 1
+        cnt[t] = m
+        b = 0
+        for q in range(m):
+            xj = x[st[t, q]]
+            while b < n_b and xb[b] <= xj:
+                b += 1
+            sg[t, q] = b
+        for s in range(n_b + 1):
+            g_dir[t, s] = 0.0
+        q = 0
+        for s in range(n_b + 1):
+            q2 = q
+            while q2 < m and sg[t, q2] == s:
+                q2 += 1
+            if q2 == q:
+                if 0 < s < n_b:
+                    g = section_conductance(xb[s] - xb[s - 1], r_track, min_m)
+                    g_dir[t, s] = g
+                    sec_a[n_sec], sec_b[n_sec], sec_g[n_sec] = order_b[s - 1], order_b[s], g
+                    n_sec += 1
+            else:
+                for k in range(q, q2):
+                    j = st[t, k]
+                    if k > q:
+                        g_l[j] = g_r[st[t, k - 1]]
+                    elif s > 0:
+                        g = section_conductance(x[j] - xb[s - 1], r_track, min_m)
+                        g_l[j] = g
+                        sec_a[n_sec], sec_b[n_sec], sec_g[n_sec] = order_b[s - 1], n_b + j, g
+                        n_sec += 1
+                    else:
+                        g_l[j] = 0.0
+                    if k < q2 - 1:
+                        jn = st[t, k + 1]
+                        g = section_conductance(x[jn] - x[j], r_track, min_m)
+                        sec_a[n_sec], sec_b[n_sec], sec_g[n_sec] = n_b + j, n_b + jn, g
+                        n_sec += 1
+                    elif s < n_b:
+                        g = section_conductance(xb[s] - x[j], r_track, min_m)
+                        sec_a[n_sec], sec_b[n_sec], sec_g[n_sec] = n_b + j, order_b[s], g
+                        n_sec += 1
+                    else:
+                        g = 0.0
+                    g_r[j] = g
+            q = q2
+    for j in range(n_tr):
+        if track[j] != 0 and track[j] != 1:
+            idle[n_idle] = j
+            n_idle += 1
+    return n_sec, n_idle
+
+
+@jit_inline
+def chain_matvec(v, n_sec, sec_a, sec_b, sec_g, order_b, idle, n_idle, n_b, g_stub, out):
+    """L V [A] (:meth:`Chains.matvec`): what each node sends into the conductors."""
+    out[:] = 0.0
+    for q in range(n_sec):
+        a = sec_a[q]
+        b = sec_b[q]
+        flow = sec_g[q] * (v[a] - v[b])
+        out[a] += flow
+        out[b] -= flow
+    for q in range(n_idle):
+        k = n_b + idle[q]
+        stub = g_stub * (v[k] - v[0])
+        out[k] += stub
+        out[0] -= stub
+
+
+@jit
+def chain_losses(v, n_sec, sec_a, sec_b, sec_g, order_b, idle, n_idle, n_b, g_stub):
+    """Conductor losses sum g dV^2 [W] (:meth:`Chains.losses`)."""
+    total = 0.0
+    for q in range(n_sec):
+        dv = v[sec_a[q]] - v[sec_b[q]]
+        total += sec_g[q] * dv * dv
+    stubs = 0.0
+    for q in range(n_idle):
+        dv = v[n_b + idle[q]] - v[0]
+        stubs += dv * dv
+    return total + g_stub * stubs
+
+
+@jit_inline
+def chain_solve(  # noqa: C901 - the elimination of one step, kept whole for the compiler
+        d, rhs, n_b, order_b, rank0, st, sg, cnt, g_l, g_r, g_dir, idle, n_idle, g_stub, y,
+        cp, rd, ru, rl, rr, out):
+    """Solve (L + diag(d)) out = rhs: the trains eliminated along each path (Thomas, three
+    right-hand sides: its own, unit voltages at its left and right ends), then the
+    tridiagonal reduced system on the bonded nodes in chainage order (:meth:`Chains.solve`
+    with a tridiagonal instead of a dense reduced solve)."""
+    for i in range(n_b):
+        k = order_b[i]
+        rd[i] = d[k]
+        rr[i] = rhs[k]
+        ru[i] = 0.0
+        rl[i] = 0.0
+    for t in range(2):
+        m = cnt[t]
+        q = 0
+        for s in range(n_b + 1):
+            q2 = q
+            while q2 < m and sg[t, q2] == s:
+                q2 += 1
+            has_l = s > 0
+            has_r = s < n_b
+            if q2 == q:
+                if has_l and has_r:
+                    g = g_dir[t, s]
+                    rd[s - 1] += g
+                    rd[s] += g
+                    ru[s - 1] -= g
+                    rl[s - 1] -= g
+                continue
+            # Thomas along the path q..q2-1 (place k - q), right-hand sides y[j, 0:3]
+            for k in range(q, q2):
+                j = st[t, k]
+                kn = n_b + j
+                diag = g_l[j] + g_r[j] + d[kn]
+                b0 = rhs[kn]
+                b1 = g_l[j] if (k == q and has_l) else 0.0
+                b2 = g_r[j] if (k == q2 - 1 and has_r) else 0.0
+                off = -g_r[j]               # between this place and the next
+                if k > q:
+                    jp = st[t, k - 1]
+                    offp = -g_r[jp]
+                    inv = 1.0 / (diag - offp * cp[jp])
+                    cp[j] = off * inv
+                    y[j, 0] = (b0 - offp * y[jp, 0]) * inv
+                    y[j, 1] = (b1 - offp * y[jp, 1]) * inv
+                    y[j, 2] = (b2 - offp * y[jp, 2]) * inv
+                else:
+                    cp[j] = off / diag
+                    y[j, 0] = b0 / diag
+                    y[j, 1] = b1 / diag
+                    y[j, 2] = b2 / diag
+            for k in range(q2 - 2, q - 1, -1):
+                j = st[t, k]
+                jn = st[t, k + 1]
+                y[j, 0] -= cp[j] * y[jn, 0]
+                y[j, 1] -= cp[j] * y[jn, 1]
+                y[j, 2] -= cp[j] * y[jn, 2]
+            jf = st[t, q]
+            jl = st[t, q2 - 1]
+            if has_l:
+                gl = g_l[jf]
+                rd[s - 1] += gl - gl * y[jf, 1]
+                rr[s - 1] += gl * y[jf, 0]
+            if has_r:
+                gr = g_r[jl]
+                rd[s] += gr - gr * y[jl, 2]
+                rr[s] += gr * y[jl, 0]
+            if has_l and has_r:
+                ru[s - 1] += -g_l[jf] * y[jf, 2]
+                rl[s - 1] += -g_r[jl] * y[jl, 1]
+            q = q2
+    # trains out of service: stubs on bonded node 0
+    stub_d = 0.0
+    stub_r = 0.0
+    for q in range(n_idle):
+        kn = n_b + idle[q]
+        den = g_stub + d[kn]
+        stub_d += g_stub - g_stub * g_stub / den
+        stub_r += g_stub * rhs[kn] / den
+    rd[rank0] += stub_d
+    rr[rank0] += stub_r
+    # the reduced tridiagonal system (Thomas; cp reused from index n_tr on)
+    for i in range(n_b):
+        if i == 0:
+            ru[0] = ru[0] / rd[0]
+            rr[0] = rr[0] / rd[0]
+        else:
+            den = rd[i] - rl[i - 1] * ru[i - 1]
+            ru[i] = ru[i] / den
+            rr[i] = (rr[i] - rl[i - 1] * rr[i - 1]) / den
+    for i in range(n_b - 2, -1, -1):
+        rr[i] -= ru[i] * rr[i + 1]
+    for i in range(n_b):
+        out[order_b[i]] = rr[i]
+    # back to the trains
+    for t in range(2):
+        m = cnt[t]
+        for k in range(m):
+            j = st[t, k]
+            s = sg[t, k]
+            lv = rr[s - 1] if s > 0 else 0.0
+            rv = rr[s] if s < n_b else 0.0
+            out[n_b + j] = y[j, 0] + y[j, 1] * lv + y[j, 2] * rv
+    for q in range(n_idle):
+        kn = n_b + idle[q]
+        out[kn] = (rhs[kn] + g_stub * out[0]) / (g_stub + d[kn])
