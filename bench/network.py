@@ -15,12 +15,12 @@ service) with 10 substations (the example's 8 plus two more), at 1 s steps:
 
 Aim (issue #15, item 1): a whole service day at 1 s under 1.5 s on one core, at least 50x
 the dense per-step baseline of the same run, results equal to the reference's to 1e-9 V.
-Pins BLAS to one thread.
+Pins BLAS to one thread; records each figure in docs/benchmarks.md.
 """
 
 from __future__ import annotations
 
-from common import machine, pin_one_thread
+from common import machine, pin_one_thread, record
 
 pin_one_thread()
 
@@ -75,6 +75,12 @@ def main() -> None:
           f"(best of {REPEATS}: {', '.join(f'{t:.2f}' for t in times)} s)")
     print(f"  energy balance residual {eb['residual_relative']:.1e}; burnt "
           f"{eb['resistor_kwh']:,.0f} kWh, losses {eb['losses_kwh']:,.0f} kWh")
+    kind = "compiled kernel" if Solver().compiled else "batched Newton"
+    record("network", f"service day at 1 s ({n_steps:,} steps, {len(model.x_m)} substations), "
+           f"{kind}, best of {REPEATS} (aim < 1.5 s)", t_batch, "s")
+    record("network", f"{kind}: steps per second", round(n_steps / t_batch), "steps/s")
+    record("network", "Newton iterations per step", f"{res.iterations.mean():.1f}", "-")
+    reference = ""
     if Solver().compiled:
         t0 = time.perf_counter()
         ref = network.solve(model, fleet.km, track, p, t_s=fleet.t_s,
@@ -85,6 +91,13 @@ def main() -> None:
         print(f"batched NumPy iteration (the reference): {t_ref:.2f} s for the day = "
               f"{t_ref / t_batch:.1f}x the kernel; largest voltage difference {diff:.1e} V "
               f"(aim 1e-9 V); its residual {eb_ref['residual_relative']:.1e}")
+        record("network", "batched NumPy iteration (the reference): the day", t_ref, "s",
+               f"the kernel {t_ref / t_batch:.1f}x quicker")
+        record("network", "largest voltage difference, kernel against reference (aim 1e-9 V)",
+               diff, "V")
+        reference = f"the reference's {eb_ref['residual_relative']:.1e}"
+    record("network", "energy balance residual over the day", eb["residual_relative"], "-",
+           reference)
     km = np.where(np.isfinite(fleet.km), fleet.km * 1e3, model.x_m[0])[:BASELINE_STEPS]
     pb = np.where(np.isfinite(fleet.km), p, 0.0)[:BASELINE_STEPS]
     tb = track[:BASELINE_STEPS]
@@ -98,6 +111,10 @@ def main() -> None:
     print(f"baseline, one dense solve per step in a loop: {rate_loop:,.0f} steps/s "
           f"(first {BASELINE_STEPS:,} steps; the day would take {n_steps / rate_loop:.1f} s)")
     print(f"ratio essize / baseline: {rate_batch / rate_loop:.1f}x (aim 50x)")
+    record("network", "baseline: one dense solve per step in a Python loop", round(rate_loop),
+           "steps/s")
+    record("network", "ratio to the dense per-step baseline (aim 50x)",
+           f"{rate_batch / rate_loop:.1f}", "x")
 
 
 if __name__ == "__main__":

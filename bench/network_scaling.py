@@ -8,12 +8,13 @@ period, trains entering service from 06:00, is lower). For each, the batched
 solver's time for the period (best of ``REPEATS``), the train-steps solved (the sum over
 the steps of the trains in service), the time per train-step and per Newton iteration.
 Aim (issue #15, item 2): a time per train-step roughly constant from 10 to 60 trains, i.e.
-a cost that grows with the work. BLAS is pinned to one thread.
+a cost that grows with the work. BLAS is pinned to one thread; each headway's time, time
+per train-step and iterations per step are recorded in docs/benchmarks.md.
 """
 
 from __future__ import annotations
 
-from common import ROOT, machine, pin_one_thread
+from common import ROOT, machine, pin_one_thread, record
 
 pin_one_thread()
 
@@ -90,6 +91,12 @@ def main() -> None:
         print(f"| {h:.0f} s | {in_service.mean():.1f}, {in_service.max()} | "
               f"{len(fleet.t_s):,} | {t:.2f} s | {t / train_steps * 1e6:.2f} us | "
               f"{its:.1f} | {t / (train_steps * its) * 1e6:.2f} us |")
+        what = (f"headway {h:,.0f} s ({in_service.mean():.1f} trains in service on average, "
+                f"{in_service.max()} at most)")
+        record("network_scaling", f"{what}: time, best of {REPEATS}", f"{t:.2f}", "s")
+        record("network_scaling", f"{what}: per train-step", f"{t / train_steps * 1e6:.2f}",
+               "us")
+        record("network_scaling", f"{what}: iterations per step", f"{its:.1f}", "-")
 
 
 if __name__ == "__main__":
