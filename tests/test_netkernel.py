@@ -8,12 +8,16 @@ low-voltage event that empties the storage part-way through.
 The solver stops when a step's largest update is below 1e-6 V; both paths run the same
 iteration (the same laws, decisions and warm starts), so their voltages agree to rounding:
 compared to 1e-9 V. The storage paths solve the same steps from different starts, so they
-agree to the solver's tolerance (1e-6 V; energies to 1e-9 of the capacity).
+agree to the solver's tolerance (1e-6 V; energies to 1e-9 of the capacity). Both paths
+compute every device law by the same functions (essize.network.laws): checked on the
+source of the package.
 """
 
 from __future__ import annotations
 
+import ast
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,6 +29,9 @@ from essize.network import (
     NetworkModel,
     Solver,
     jit,
+    kernel,
+    laws,
+    newton,
     simulate_fleet,
     solve,
     stacks,
@@ -454,3 +461,103 @@ def test_several_ess_cyclic_state_of_charge_is_the_window_repeated(metro, v_dis:
     np.testing.assert_allclose(settled.e_ess_j[11 * n:], res.e_ess_j, rtol=0,
                                atol=1e-6 * ess.e_max_j[0])
 
+
+# --------------------------------------------------------------------------------------
+# one law, compiled or not: the device laws are written once (essize.network.laws)
+
+PACKAGE = Path(network.__file__).resolve().parent
+# what a law computes, as it reads in the source: the soft corner's parabola, a current
+# over a droop, a resistance or a voltage span, the chopper's droop, V* (a square root),
+# an efficiency, and the 1 V floor of every power law's voltage
+LAW_SIGNS = ("rounded corner", "law division", "chopper droop", "square root",
+             "efficiency", "voltage floor")
+
+
+def _law_formulas(path: Path) -> list[tuple[int, str, str]]:
+    """The formulas of device laws in a module's source: (line, kind, text)."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        kind = None
+        if isinstance(node, ast.BinOp):
+            left, right = ast.unparse(node.left), ast.unparse(node.right)
+            if (isinstance(node.op, ast.Div) and isinstance(node.right, ast.BinOp)
+                    and isinstance(node.right.op, ast.Mult) and "4" in right):
+                kind = "rounded corner"
+            elif isinstance(node.op, ast.Div) and any(
+                    s in right for s in ("droop", "r_ohm", "r_s", "eta_d", "u_full", "span")):
+                kind = "law division"
+            elif {left, right} & {"CHOPPER_S", "c[CHOP]"}:
+                kind = "chopper droop"
+            elif isinstance(node.op, ast.Mult) and any(
+                    "eta" in s for s in (left, right)):
+                kind = "efficiency"
+        elif isinstance(node, ast.Call):
+            func = ast.unparse(node.func)
+            if func.endswith("sqrt"):
+                kind = "square root"
+            elif (func in ("max", "np.maximum") and len(node.args) == 2
+                  and isinstance(node.args[1], ast.Constant)
+                  and isinstance(node.args[1].value, float) and node.args[1].value == 1.0):
+                kind = "voltage floor"
+        if kind:
+            found.append((node.lineno, kind, ast.unparse(node)))
+    return found
+
+
+def test_device_laws_are_written_once() -> None:
+    """laws.py is the only module of the network that computes a device law: the compiled
+    kernel, the NumPy iteration, the stacks, the storage rules and the fleet only call
+    them (the substations' sources from their data are built once, in model.py)."""
+    in_laws = {kind for _, kind, _ in _law_formulas(PACKAGE / "laws.py")}
+    assert in_laws == set(LAW_SIGNS)          # the scan sees every kind of law
+    for path in sorted(PACKAGE.glob("*.py")):
+        if path.name in ("laws.py", "model.py"):
+            continue
+        assert _law_formulas(path) == [], path.name
+
+
+def test_kernel_and_reference_call_the_same_law_functions() -> None:
+    """The kernel and the NumPy reference take each law from laws.py (the same function
+    objects; numba compiles the kernel's from them), and no other module registers a law."""
+    names = [n for n, f in vars(laws).items()
+             if callable(f) and getattr(f, "__module__", None) == laws.__name__]
+    assert {"diode", "threshold_converter", "capped_sink", "traction", "regeneration",
+            "chopper_voltage", "stored_step", "cut_caps"} <= set(names)
+    for module in (kernel, newton, stacks, storage):
+        for name in names:
+            if hasattr(module, name):
+                assert getattr(module, name) is getattr(laws, name), (module, name)
+    for path in sorted(PACKAGE.glob("*.py")):
+        if path.name in ("laws.py", "jit.py"):
+            continue
+        decorators = {ast.unparse(d) for node in ast.walk(ast.parse(path.read_text()))
+                      if isinstance(node, ast.FunctionDef) for d in node.decorator_list}
+        assert "law" not in decorators, path.name
+
+
+def test_compiled_cache_is_keyed_by_every_compiled_source() -> None:
+    """numba caches a compiled function by its own file; the kernel compiles laws and
+    chain solves of other files, so its cache is keyed by all of them: every module that
+    compiles code (``@jit``, ``@jit_inline``, ``@law``) is in jit.COMPILED_FROM."""
+    compiled = set()
+    for path in sorted(PACKAGE.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.FunctionDef) and {
+                    ast.unparse(d) for d in node.decorator_list} & {"jit", "jit_inline", "law"}:
+                compiled.add(path.name)
+    assert compiled <= set(jit.COMPILED_FROM)
+    assert jit.sources_digest() == jit.SOURCES
+    assert isinstance(kernel.solve_steps._cache, jit._SourcesCache)
+    key = kernel.solve_steps._cache._index_key(
+        (), kernel.solve_steps.targetctx.codegen())
+    assert key[-1] == jit.SOURCES
+
+
+def test_the_solver_path_is_an_argument() -> None:
+    """No global switches the solver path: a frozen Solver passed in, compiled by default
+    where numba is there."""
+    assert Solver().compiled is jit.AVAILABLE
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        Solver().compiled = False  # type: ignore[misc]
+    for name in ("reference_path", "_use_kernel", "_KERNEL"):
+        assert not hasattr(network, name)
