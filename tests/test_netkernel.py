@@ -48,7 +48,8 @@ V_SAME = 1e-9        # the same iteration: rounding only [V]
 V_SOLVER = 1e-6      # the same solutions from different starts [V]
 
 
-COMPILED, REFERENCE = Solver(compiled=True), Solver(compiled=False)
+# (without numba the module is skipped, and no compiled Solver can be made)
+COMPILED, REFERENCE = Solver(compiled=jit.AVAILABLE), Solver(compiled=False)
 
 
 def both(fn):
