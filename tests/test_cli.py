@@ -720,7 +720,7 @@ def test_profile_imports_neither_the_sizing_nor_the_plots(tmp_path: Path) -> Non
     (the plots), Dask's distributed or SciPy's linear algebra: each costs 0.3-1 s of a
     command that imports it. In a fresh process (this one has imported them all); the
     NumPy network (ESSIZE_NUMBA=0) so that no kernel is compiled here, numba's own imports
-    are tested in tests/test_netkernel.py."""
+    are tested in tests/test_network_kernel.py."""
     import os
     import subprocess
     import sys
