@@ -122,16 +122,16 @@ class GlobalOptions:
 OPTIONS = GlobalOptions()
 # at exit (after the handlers registered later, the worker pool's among them), leave the
 # objects of a finished command out of the interpreter's last garbage collections: with
-# NumPy, pandas and numba's compiler loaded that saves about 0.2-0.3 s of every command
+# NumPy, pandas and numba's compiler loaded that saves a noticeable part of a short command
 atexit.register(gc.freeze)
 
 GC_FIRST = 1_000_000
 """Objects the collector tracks (allocated, not yet freed) before the process's first
 garbage collection, against Python's 700; Python's thresholds after it. A command's
 imports (pandas, numba) and numba's set-up on its first compiled call make some 260,000
-objects that live to the end, and the collector's passes over them (341-367 young, 30-33
-middle, 2-3 full) took 0.21-0.42 s of ``essize profile configs/example-metro.yaml``; a
-longer command collects as before once past the first one."""
+objects that live to the end, and the collector's hundreds of passes over them were a
+noticeable part of ``essize profile configs/example-metro.yaml``; a longer command collects
+as before once past the first one."""
 
 
 def _collect_late(first: int = GC_FIRST) -> None:

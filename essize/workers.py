@@ -92,7 +92,7 @@ def workers() -> int:
         except ValueError:
             return 1
     # a Dask worker (the sweep spreads the variants) has imported distributed already;
-    # a process that has not is none, and need not pay its import (about 1 s)
+    # a process that has not is none, and need not pay its import
     dask = sys.modules.get("distributed")
     if dask is not None:
         try:
@@ -105,7 +105,7 @@ def workers() -> int:
 
 
 # the least work (train-steps of the runs' fleets, :func:`_size`) worth the pool for
-# network runs: about 0.5 s of the compiled kernel's work in one process
+# network runs: a fraction of a second of the compiled kernel's work in one process
 RUN_POOL_MIN_WORK = 300_000
 
 
