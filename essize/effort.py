@@ -29,12 +29,15 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from essize.config.effort_tables import KMH, EffortPoint
+
+if TYPE_CHECKING:
+    from essize.config import Train
 
 
 @dataclass(frozen=True)
@@ -76,7 +79,7 @@ def envelope_force(v_mps: ArrayLike, max_force_n: float, max_power_w: float) -> 
     return np.minimum(max_force_n, max_power_w / np.maximum(v, 1e-12))  # no 0-division
 
 
-def traction_force_function(train: Any) -> Callable[[np.ndarray], np.ndarray]:
+def traction_force_function(train: Train) -> Callable[[np.ndarray], np.ndarray]:
     """v [m/s] -> the largest tractive force at the wheel [N]: the train's
     ``tractive_effort_curve`` when given, else its envelope (``inf`` when unlimited)."""
     if train.tractive_effort_curve is not None:
@@ -85,7 +88,7 @@ def traction_force_function(train: Any) -> Callable[[np.ndarray], np.ndarray]:
     return lambda v: envelope_force(v, f_max, p_max)
 
 
-def electric_brake_force_function(train: Any) -> Callable[[np.ndarray], np.ndarray]:
+def electric_brake_force_function(train: Train) -> Callable[[np.ndarray], np.ndarray]:
     """v [m/s] -> the largest electric-brake force at the wheel [N] (a magnitude): the
     train's ``electric_brake_effort_curve`` when given, else its envelope (``inf`` when
     unlimited). Braking force beyond it is the friction brake's."""
@@ -95,7 +98,7 @@ def electric_brake_force_function(train: Any) -> Callable[[np.ndarray], np.ndarr
     return lambda v: envelope_force(v, f_max, p_max)
 
 
-def traction_speed_cap_mps(train: Any) -> float:
+def traction_speed_cap_mps(train: Train) -> float:
     """The highest speed the drive reaches under power [m/s]: the last point's speed of a
     tractive table with ``beyond: zero`` (the force falls from F_n to 0 there, so the train
     holds v_n, traction balancing the resistance, as at a speed limit), else ``inf``."""
@@ -105,12 +108,12 @@ def traction_speed_cap_mps(train: Any) -> float:
     return curve[-1].speed_kmh * KMH
 
 
-def traction_force_n(train: Any, v_mps: ArrayLike) -> np.ndarray:
+def traction_force_n(train: Train, v_mps: ArrayLike) -> np.ndarray:
     """The largest tractive force at the wheel at speed v [N] (table or envelope)."""
     return traction_force_function(train)(np.asarray(v_mps, dtype=float))
 
 
-def electric_brake_force_n(train: Any, v_mps: ArrayLike) -> np.ndarray:
+def electric_brake_force_n(train: Train, v_mps: ArrayLike) -> np.ndarray:
     """The largest electric-brake force at the wheel at speed v [N] (table or envelope)."""
     return electric_brake_force_function(train)(np.asarray(v_mps, dtype=float))
 

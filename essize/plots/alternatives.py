@@ -4,14 +4,18 @@ net benefit."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib.pyplot as plt
 
 from essize.plots import style
 from essize.plots.style import WIDTH_IN, category_ticks, thousands
 
+if TYPE_CHECKING:
+    from essize.sizing import SizingResult
 
-def alternatives_figure(sizing):
+
+def alternatives_figure(sizing: SizingResult):
     """Per sizing alternative: capital [EUR] (left); annualised cost, annual saving and net
     benefit [EUR/yr] (right), the best marked; the net benefit the verification measured
     in the network, where there is one."""
@@ -74,6 +78,6 @@ def alternatives_figure(sizing):
     return fig
 
 
-def plot_alternatives(sizing, path: Path) -> Path:
+def plot_alternatives(sizing: SizingResult, path: Path) -> Path:
     """:func:`alternatives_figure` as PNG."""
     return style.save_figure(alternatives_figure(sizing), path)

@@ -4,12 +4,16 @@ tornado of a one-at-a-time sensitivity."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib.pyplot as plt
 import pandas as pd
 
 from essize.plots import style
 from essize.plots.style import WIDTH_IN, thousands, unit_label, wrap
+
+if TYPE_CHECKING:
+    from essize.sensitivity import SensitivityResult
 
 
 def compare_figure(frame: pd.DataFrame, columns: list[str]):
@@ -47,7 +51,7 @@ def plot_compare(frame: pd.DataFrame, columns: list[str], path: Path) -> Path:
     return style.save_figure(compare_figure(frame, columns), path)
 
 
-def tornado_figure(result, outputs):
+def tornado_figure(result: SensitivityResult, outputs):
     """Tornado of a one-at-a-time sensitivity: per output (a panel; x = the output with
     its unit), per varied input (y, with its low:high values) bars from the base to the
     result at the low and the high value."""
@@ -85,6 +89,6 @@ def tornado_figure(result, outputs):
     return fig
 
 
-def plot_tornado(result, outputs, path: Path) -> Path:
+def plot_tornado(result: SensitivityResult, outputs, path: Path) -> Path:
     """:func:`tornado_figure` as PNG."""
     return style.save_figure(tornado_figure(result, outputs), path)

@@ -4,12 +4,16 @@ goes, without devices and with the chosen plan."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib.pyplot as plt
 
 from essize.plots import style
 from essize.plots.line_diagram import chosen_devices
 from essize.plots.style import WIDTH_IN, amount, study_name, thousands
+
+if TYPE_CHECKING:
+    from essize.pipeline import RunResult
 
 # (key, label, colour) of the terms: where the energy comes from, where it goes
 BALANCE_SOURCES = (("grid_ac_mwh_per_year", "drawn from the grid (substations, AC side)",
@@ -28,7 +32,7 @@ BALANCE_USES = (("traction_mwh_per_year", "traction delivered to the trains", "t
 
 
 
-def energy_balance_figure(result):
+def energy_balance_figure(result: RunResult):
     """Stacked horizontal bars of the energy balance over a year [MWh/yr]: for the network
     without devices and, where the chosen plan invests, with it (the verification's
     network run), where the energy comes from and where it goes
@@ -119,6 +123,6 @@ def _small_terms(ax, cases: list[tuple[str, dict[str, float]]]) -> None:
     ax.set_title("The smaller terms side by side", fontsize=10)
 
 
-def plot_energy_balance(result, path: Path) -> Path:
+def plot_energy_balance(result: RunResult, path: Path) -> Path:
     """:func:`energy_balance_figure` as PNG."""
     return style.save_figure(energy_balance_figure(result), path)

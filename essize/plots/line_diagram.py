@@ -4,6 +4,7 @@ the chainage, with the surplus each candidate site would absorb and the gradient
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib.pyplot as plt
 import pandas as pd
@@ -11,8 +12,11 @@ import pandas as pd
 from essize.plots import style
 from essize.plots.style import WIDTH_IN, amount, study_name, thousands
 
+if TYPE_CHECKING:
+    from essize.pipeline import RunResult
 
-def chosen_devices(result, alternative: str | None = None) -> pd.DataFrame:
+
+def chosen_devices(result: RunResult, alternative: str | None = None) -> pd.DataFrame:
     """The devices of a sizing alternative (default the best) as a table
     (:meth:`essize.sizing.SizingResult.devices`); empty without a sizing block."""
     if result.sizing is None:
@@ -53,7 +57,7 @@ def label_levels(kms: list[float], gap_km: float, n: int = 3) -> list[int]:
     return out
 
 
-def line_diagram_figure(result, alternative: str | None = None):
+def line_diagram_figure(result: RunResult, alternative: str | None = None):
     """The line along the chainage [km], three panels: stations (circles, names) and
     substations (squares, name and rated DC power [kW]) with the devices of the chosen plan
     (or of ``alternative``) annotated at their sites with their sizes; the surplus a device
@@ -74,7 +78,7 @@ def line_diagram_figure(result, alternative: str | None = None):
     return fig
 
 
-def _draw_line(ax, result, alternative: str | None) -> None:
+def _draw_line(ax, result: RunResult, alternative: str | None) -> None:
     """The track, stations above it, substations below, the plan's devices annotated."""
     import numpy as np
 
@@ -160,7 +164,7 @@ def _draw_line(ax, result, alternative: str | None) -> None:
     ax.legend(handles=handles, loc="upper right", fontsize=8, framealpha=0.9)
 
 
-def _draw_site_surplus(ax_s, result, span: float) -> None:
+def _draw_site_surplus(ax_s, result: RunResult, span: float) -> None:
     """Bars of each attribution site's surplus per year [MWh/yr] at its chainage."""
     surplus = result.profiles.annual.site_surplus_mwh_per_year
     sites = result.profiles.sites.set_index("site")
@@ -219,7 +223,7 @@ def _gradient_permille(seg) -> float:
     return 1000.0 * math.tan(math.radians(seg.gradient_deg or 0.0))
 
 
-def _site_km(result, site: str) -> float:
+def _site_km(result: RunResult, site: str) -> float:
     from essize.profiles import candidate_sites
 
     km = candidate_sites(result.study).set_index("site")["km"]
@@ -228,6 +232,6 @@ def _site_km(result, site: str) -> float:
     return float(km[f"{site} (substation)"])
 
 
-def plot_line_diagram(result, path: Path, alternative: str | None = None) -> Path:
+def plot_line_diagram(result: RunResult, path: Path, alternative: str | None = None) -> Path:
     """:func:`line_diagram_figure` as PNG."""
     return style.save_figure(line_diagram_figure(result, alternative), path)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from essize.plots import style
 from essize.plots.alternatives import alternatives_figure
@@ -13,8 +14,12 @@ from essize.plots.substation_load import substation_load_figure
 from essize.plots.surplus import site_surplus_figure, surplus_profiles_figure
 from essize.plots.voltage import voltage_envelope_figure
 
+if TYPE_CHECKING:
+    from essize.pipeline import RunResult
+    from essize.profiles import ProfileResult
 
-def report_figures(result) -> list[tuple[str, str, object]]:
+
+def report_figures(result: RunResult) -> list[tuple[str, str, object]]:
     """The figures of an ``essize run`` report (a :class:`essize.pipeline.RunResult`):
     (file name, caption, make) each, ``make()`` drawing the matplotlib Figure, in the order
     the report shows them, the key plots first (line diagram, energy balance, costs and
@@ -22,7 +27,7 @@ def report_figures(result) -> list[tuple[str, str, object]]:
     return list(_report_figures(result))
 
 
-def _report_figures(result):
+def _report_figures(result: RunResult):
     study, tt = result.study, result.timetable
     sz = result.sizing
     invests = sz is not None and not chosen_devices(result).empty
@@ -76,7 +81,7 @@ def _report_figures(result):
                                                      f"{period}, up direction"))
 
 
-def _busiest_ess_run(prof) -> str:
+def _busiest_ess_run(prof: ProfileResult) -> str:
     """The run key where the ESS move most energy (charge) per hour of window."""
     import numpy as np
 
@@ -86,7 +91,7 @@ def _busiest_ess_run(prof) -> str:
     return max(prof.runs, key=lambda k: per_hour(prof.runs[k]))
 
 
-def report_plots(result, folder: Path) -> list[tuple[str, str]]:
+def report_plots(result: RunResult, folder: Path) -> list[tuple[str, str]]:
     """Write the PNGs of an ``essize run`` report (a :class:`essize.pipeline.RunResult`)
     into ``folder``: (file name, caption) each, in the order the report shows them, the
     key plots first: ``line_diagram.png``, ``energy_balance.png``, ``alternatives.png``

@@ -4,11 +4,16 @@ run's train voltages and site surplus, and the state of charge of the ESS in a r
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib.pyplot as plt
 
 from essize.plots import style
 from essize.plots.style import WIDTH_IN, thousands
+
+if TYPE_CHECKING:
+    from essize.network import NetworkRun
+    from essize.profiles import ProfileResult
 
 
 def plot_trip(trip, study, path: Path, title: str) -> None:
@@ -40,7 +45,8 @@ def trip_figure(trip, study, title: str):
     return fig
 
 
-def plot_network(run, result, path: Path, scenario: str | None = None) -> None:
+def plot_network(run: NetworkRun, result: ProfileResult, path: Path,
+                 scenario: str | None = None) -> None:
     """Trains' voltage range and per-site surplus over time for one network run (of one
     load scenario, when the study has several)."""
     import numpy as np
@@ -78,7 +84,7 @@ def plot_network(run, result, path: Path, scenario: str | None = None) -> None:
     plt.close(fig)
 
 
-def soc_figure(run, key: str, capacity_kwh=None, max_window_s: float = 3600.0):
+def soc_figure(run: NetworkRun, key: str, capacity_kwh=None, max_window_s: float = 3600.0):
     """State of charge of every ESS of a network run over its window (a day-mode run: the
     first ``max_window_s`` [s] from the first step any ESS charges or discharges): in %
     of ``capacity_kwh`` (each ESS's rated energy, in the order of ``run.model.ess``), else
@@ -134,6 +140,6 @@ def soc_figure(run, key: str, capacity_kwh=None, max_window_s: float = 3600.0):
     return fig
 
 
-def plot_soc(run, key: str, path: Path, capacity_kwh=None) -> Path:
+def plot_soc(run: NetworkRun, key: str, path: Path, capacity_kwh=None) -> Path:
     """:func:`soc_figure` as PNG."""
     return style.save_figure(soc_figure(run, key, capacity_kwh), path)

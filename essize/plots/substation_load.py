@@ -4,14 +4,18 @@ against its rating."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib.pyplot as plt
 
 from essize.plots import style
 from essize.plots.style import WIDTH_IN, category_ticks, study_name, thousands
 
+if TYPE_CHECKING:
+    from essize.pipeline import RunResult
 
-def substation_load_figure(result):
+
+def substation_load_figure(result: RunResult):
     """Per substation (groups) and load scenario (bars): the highest DC output over one
     step and over one minute and the mean over the service day [kW], against the
     substation's rated DC power (a black line over its group)."""
@@ -63,6 +67,6 @@ def substation_load_figure(result):
     return fig
 
 
-def plot_substation_load(result, path: Path) -> Path:
+def plot_substation_load(result: RunResult, path: Path) -> Path:
     """:func:`substation_load_figure` as PNG."""
     return style.save_figure(substation_load_figure(result), path)

@@ -4,6 +4,7 @@ load scenario, against the EN 50163 limits and the study's own."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib.pyplot as plt
 
@@ -12,14 +13,18 @@ from essize.plots import style
 from essize.plots.line_diagram import chosen_devices
 from essize.plots.style import SCENARIO_STYLES, WIDTH_IN, study_name, thousands
 
+if TYPE_CHECKING:
+    from essize.pipeline import RunResult
+    from essize.profiles import ProfileResult
 
-def _run_keys(prof) -> list[tuple[str, str, str]]:
+
+def _run_keys(prof: ProfileResult) -> list[tuple[str, str, str]]:
     """(run key, scenario, period) of every network run of a profile result, in order."""
     rows = prof.periods.drop_duplicates("run")
     return [(str(r.run), str(r.scenario), str(r.period)) for r in rows.itertuples()]
 
 
-def voltage_envelope_figure(result, bin_m: float | None = None):
+def voltage_envelope_figure(result: RunResult, bin_m: float | None = None):
     """Lowest and highest train voltage along the line [V] per period (colour) and load
     scenario (line style), without devices and, where the chosen plan invests, with it
     (a second panel); EN 50163 limits for the nominal voltage (U_min1, U_max1, U_max2) and
@@ -98,6 +103,6 @@ def _voltage_levels(study, limits: dict[str, float]) -> dict[float, tuple[list[s
     return levels
 
 
-def plot_voltage_envelope(result, path: Path) -> Path:
+def plot_voltage_envelope(result: RunResult, path: Path) -> Path:
     """:func:`voltage_envelope_figure` as PNG."""
     return style.save_figure(voltage_envelope_figure(result), path)
