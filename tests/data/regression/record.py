@@ -9,6 +9,8 @@ run to run whatever the code (elapsed times, paths of temporary folders, version
 named in ``VOLATILE`` (and every key ending in ``time_s``) and skipped.
 
 Each case runs the installed ``essize`` command from the repository root, as a user would.
+tests/test_regression_record.py runs the quick cases on every suite; a change that moves a
+figure on purpose records again and says so in its commit.
 """
 
 from __future__ import annotations
