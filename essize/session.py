@@ -73,6 +73,15 @@ class LruCache(Generic[K, V]):
             return False
         return sum(map(self.weight, self._data.values())) > self.max_weight
 
+    def __getitem__(self, key: K) -> V:
+        """The value kept for ``key`` (KeyError if none), without using it: a look that
+        changes no entry's recency."""
+        return self._data[key]
+
+    def keys(self) -> list[K]:
+        """The keys, least recently used first."""
+        return list(self._data.keys())
+
     def __contains__(self, key: object) -> bool:
         return key in self._data
 
@@ -82,6 +91,10 @@ class LruCache(Generic[K, V]):
     def values(self) -> list[V]:
         """The values, least recently used first."""
         return list(self._data.values())
+
+    def items(self) -> list[tuple[K, V]]:
+        """The entries, least recently used first (reading them uses none)."""
+        return list(self._data.items())
 
     def clear(self) -> None:
         """Forget every entry."""

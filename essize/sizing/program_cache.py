@@ -24,11 +24,11 @@ from __future__ import annotations
 
 import math
 import time
-from collections import OrderedDict
 from collections.abc import Sequence
 
 from essize import session
 from essize.config import Technology
+from essize.session import LruCache
 from essize.sizing.economics import Economics
 from essize.sizing.program import Bounds, SiteProgram
 from essize.sizing.screen import screened
@@ -47,8 +47,8 @@ class ProgramCache:
     ``LOADED_CACHE_SIZE``."""
 
     def __init__(self) -> None:
-        self.compiled: OrderedDict[tuple, SiteProgram] = OrderedDict()
-        self.loaded_programs: OrderedDict[tuple, SiteProgram] = OrderedDict()
+        self.compiled: LruCache[tuple, SiteProgram] = LruCache(PROGRAM_CACHE_SIZE)
+        self.loaded_programs: LruCache[tuple, SiteProgram] = LruCache(LOADED_CACHE_SIZE)
 
     def clear(self) -> None:
         """Forget every program."""
@@ -70,12 +70,9 @@ class ProgramCache:
                      interval_s if demand_charge else None, devices)
         program = self.compiled.get(cache_key)
         if program is None:
-            program = self.compiled[cache_key] = SiteProgram(data, techs, demand_charge,
-                                                             interval_s, devices)
-            while len(self.compiled) > PROGRAM_CACHE_SIZE:
-                self.compiled.popitem(last=False)
+            program = SiteProgram(data, techs, demand_charge, interval_s, devices)
+            self.compiled.put(cache_key, program)
         else:
-            self.compiled.move_to_end(cache_key)
             program.techs = techs
         return program
 
@@ -92,9 +89,7 @@ class ProgramCache:
                 if k[:3] == (data.site, len(techs), demand_charge)
                 and n <= p.capacity <= CAPACITY_SLACK * n]
         if fits:
-            key = min(fits)[1]
-            program = self.loaded_programs[key]
-            self.loaded_programs.move_to_end(key)
+            program = self.loaded_programs.get(min(fits)[1])
             program.techs = techs
             program.load(data)
             return program
@@ -102,9 +97,7 @@ class ProgramCache:
                                      / CAPACITY_STEPS))
         program = SiteProgram(data, techs, demand_charge, devices=(False, True),
                               capacity=capacity)
-        self.loaded_programs[(data.site, len(techs), demand_charge, capacity)] = program
-        while len(self.loaded_programs) > LOADED_CACHE_SIZE:
-            self.loaded_programs.popitem(last=False)
+        self.loaded_programs.put((data.site, len(techs), demand_charge, capacity), program)
         return program
 
 
