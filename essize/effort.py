@@ -1,4 +1,4 @@
-"""Tractive- and braking-effort curves F(v) as rolling-stock data sheets give them (issue #14).
+"""Tractive- and braking-effort curves F(v) as rolling-stock data sheets give them.
 
 A data sheet gives the tractive effort at the wheel as a table of (speed, force) points,
 read as piecewise linear in speed; the electric brake likewise. A table starts at standstill

@@ -1,5 +1,5 @@
 """Mutations of the bundled studies and a capped child process to run the CLI in, for
-tests/test_fuzz.py (issue #13 item 5).
+tests/test_fuzz.py.
 
 A mutation is a small, printable record ``(kind, path, detail)`` applied to a plain copy
 of a study (a ``dict`` read from YAML); hypothesis draws them one after another with

@@ -39,7 +39,7 @@ from essize.cli import app
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
 WIDTH_PX, HEIGHT_PX = 1280, 800           # the window: the first screen of a laptop
-DECISION = "#decision"                    # the report's decision paragraph (issue #12, 1)
+DECISION = "#decision"                    # the report's decision paragraph
 PNG = b"\x89PNG\r\n\x1a\n"
 runner = CliRunner()
 

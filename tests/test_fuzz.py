@@ -1,4 +1,4 @@
-"""Fuzz test of issue #13 item 5: the bundled studies, mutated (keys deleted, wrong types,
+"""Fuzz test of the command line: the bundled studies, mutated (keys deleted, wrong types,
 extreme and non-finite numbers, unicode and very long names and keys, duplicate and
 reordered list items such as stations, overlapping ranges, lists for maps and maps for
 lists, unknown keys), run through ``essize validate`` and a cheap command in a forked
@@ -21,8 +21,8 @@ A bounded number of examples in the normal suite (derandomized, the same every r
 for replay). ``ESSIZE_FUZZ_COLLECT=FILE`` records each failing example as a JSON line in
 FILE and goes on instead of failing (to gather the distinct failures of a long run).
 The extreme and scaled values of the keys that size a command's work (SIZE_KEYS: steps,
-headways, times, distances) are drawn once validate refuses the SIZE_PROBES (issue #13 D5,
-its limits), or with ``ESSIZE_FUZZ_SIZES=1`` (``0``: never); before the limits, those make a
+headways, times, distances) are drawn once validate refuses the SIZE_PROBES (the
+allocation limits), or with ``ESSIZE_FUZZ_SIZES=1`` (``0``: never); before the limits, those make a
 command allocate past its memory cap.
 """
 
@@ -73,7 +73,7 @@ BLOCKS = ("name", "description", "train", "environment", "run", "line", "timetab
           "supply", "scenarios", "sizing", "network", "report", "study")
 TEXTS = bundled_studies()
 
-# D5 (issue #13): the keys that size a command's arrays and loops (steps, headways, times,
+# the keys that size a command's arrays and loops (steps, headways, times,
 # distances, speeds and masses); far out, validate accepts them and a command allocates
 # past its memory cap or runs past its time cap. Their extreme and scaled values are drawn
 # once validate has their limits (found by the probes below) or with ESSIZE_FUZZ_SIZES=1
@@ -280,7 +280,7 @@ def warm() -> bool:
 
 
 def _validate_has_size_limits() -> bool:
-    """Whether validate refuses every SIZE_PROBES override (D5's limits are in)."""
+    """Whether validate refuses every SIZE_PROBES override (the allocation limits are in)."""
     from typer.testing import CliRunner
 
     from essize.cli import app
