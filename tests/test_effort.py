@@ -1,7 +1,8 @@
 """Tractive- and braking-effort tables (``essize.effort``,
-``essize.config.effort_tables``): hand calculations of runs under a table, a table sampled from an envelope against the envelope, monotonic
-properties (hypothesis), energy conservation, and bad tables rejected with their key path
-and point index (exit 2 through the CLI).
+``essize.config.effort_tables``): hand calculations of runs under a table, a table sampled
+from an envelope against the envelope, monotonic properties (hypothesis), energy
+conservation, and bad tables rejected with their key path and point index (exit 2 through
+the CLI).
 """
 
 from __future__ import annotations
