@@ -443,10 +443,16 @@ def evaluate_cli(
     out_dir: Annotated[Path | None, typer.Option(
         "--out", help="Write evaluation.json, evaluation.csv and plan.yaml here.",
         show_default=False)] = None,
+    allow_below_no_load: Annotated[bool, typer.Option(
+        "--allow-below-no-load", help="Accept an inverter's on-voltage or an ESS's charge "
+        "threshold below the substations' no-load voltage U_0 (the device then takes the "
+        "rectifiers' own power; a warning says so).")] = False,
 ) -> None:
     """Simulate a given plan in the network and value it: capital, annualised cost,
-    recovered energy at the AC side, losses and curtailment, net benefit, NPV, payback."""
-    from essize.plans import evaluate, load_plan
+    recovered energy at the AC side, losses and curtailment, net benefit, NPV, payback.
+    Thresholds outside [U_0, U_max] are refused (below U_0 only with
+    --allow-below-no-load)."""
+    from essize.plans import evaluate, load_plan, plan_warnings
     from essize.report.terminal import evaluation_table, write_evaluation
 
     with errors_to_exit(study, plan, out_dir):
@@ -455,9 +461,11 @@ def evaluate_cli(
         if s.sizing is None:
             raise ConfigError([Problem("sizing", MISSING, "a sizing: block (the plan's "
                                        "costs and technologies)")], study=str(study))
-        p = load_plan(plan, s)
+        p = load_plan(plan, s, allow_below_no_load)
+        for text in plan_warnings(s, p):
+            err.print(f"[bold yellow]warning:[/] {escape(text)}")
         with progress_for(as_json) as bar:
-            ev = evaluate(s, p, progress=bar)
+            ev = evaluate(s, p, progress=bar, allow_below_no_load=allow_below_no_load)
         written = write_evaluation(ev, out_dir) if out_dir is not None else []
         _emit(ev.to_dict, lambda: [evaluation_table(ev, p.name or plan.stem)], written,
               out_dir, as_json)

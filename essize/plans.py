@@ -46,7 +46,14 @@ from essize.errors import MISSING, ConfigError, Problem
 from essize.profiles import ProfileResult, candidate_sites, profile_cached
 from essize.progress import ProgressLike, prefixed
 from essize.sizing.economics import Economics
-from essize.sizing.thresholds import controller_thresholds
+from essize.sizing.thresholds import (
+    below_no_load_warning,
+    controller_thresholds,
+    sizing_threshold_problems,
+    sizing_thresholds,
+    threshold_problem,
+    threshold_range,
+)
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -97,9 +104,12 @@ class Plan(_PlanModel):
 # Reading and checking
 
 
-def check_plan(study: Study, plan: Plan) -> list[Problem]:
+def check_plan(study: Study, plan: Plan, allow_below_no_load: bool = False
+               ) -> list[Problem]:
     """Sites that exist, technologies the study defines, one inverter per substation,
-    thresholds in order; every problem with its key path."""
+    thresholds in order and within [U_0, U_max] (the study's own thresholds too, which a
+    plan's devices take where it gives none: :func:`essize.sizing.thresholds.threshold_problem`;
+    below U_0 only with ``allow_below_no_load``); every problem with its key path."""
     problems: list[Problem] = []
     if study.sizing is None or study.supply is None or study.line is None:
         return [Problem("", MISSING, "a study with line:, supply: and sizing: blocks "
@@ -127,12 +137,40 @@ def check_plan(study: Study, plan: Plan) -> list[Problem]:
         if ch is not None and dis is not None and not dis < ch:
             problems.append(Problem(f"ess.{k}.discharge_below_v", dis,
                                     f"below charge_above_v = {ch:g}"))
-    return problems
+    if not study.supply.substations:
+        return problems
+    span = threshold_range(study)
+    given = [(f"inverters.{k}.on_voltage_v", inv.on_voltage_v, False)
+             for k, inv in enumerate(plan.inverters)]
+    for k, ess in enumerate(plan.ess):
+        given += [(f"ess.{k}.charge_above_v", ess.charge_above_v, False),
+                  (f"ess.{k}.discharge_below_v", ess.discharge_below_v, True)]
+    for path, value, upper in given:
+        found = threshold_problem(path, value, span, allow_below_no_load, upper_only=upper)
+        problems += [found] if found is not None else []
+    return problems + sizing_threshold_problems(study, allow_below_no_load)
+
+
+def plan_warnings(study: Study, plan: Plan) -> list[str]:
+    """One warning for each threshold of the plan (or of the study, which its devices take
+    where the plan gives none) below the highest substation no-load voltage U_0, which
+    ``allow_below_no_load`` accepted (a discharge threshold is below U_0 by design)."""
+    if study.supply is None or not study.supply.substations:
+        return []
+    u0 = threshold_range(study)[0]
+    given = [(f"inverters.{k}.on_voltage_v", inv.on_voltage_v)
+             for k, inv in enumerate(plan.inverters)]
+    given += [(f"ess.{k}.charge_above_v", e.charge_above_v) for k, e in enumerate(plan.ess)]
+    given += [(key, value) for key, value, upper in sizing_thresholds(study) if not upper]
+    return [below_no_load_warning(path, value, u0) for path, value in given
+            if value is not None and value < u0]
 
 
 def validate_plan(data: Any, study: Study, source: str = "<dict>",
-                  lines: dict[tuple[str, ...], int] | None = None) -> Plan:
-    """A plan from a plain mapping, checked against the study; ConfigError otherwise."""
+                  lines: dict[tuple[str, ...], int] | None = None,
+                  allow_below_no_load: bool = False) -> Plan:
+    """A plan from a plain mapping, checked against the study (:func:`check_plan`);
+    ConfigError otherwise."""
     if not isinstance(data, dict):
         raise ConfigError([Problem("", type(data).__name__, "a plan: a mapping with "
                                    "inverters: and ess: lists", 1, source)], study=source,
@@ -143,7 +181,7 @@ def validate_plan(data: Any, study: Study, source: str = "<dict>",
         raise ConfigError(problems_from_validation(exc, lines or {}, set(), source,
                                                     root=Plan), study=source,
                           what="plan") from None
-    problems = check_plan(study, plan)
+    problems = check_plan(study, plan, allow_below_no_load)
     if problems:
         where = lines or {}
         raise ConfigError([Problem(p.path, p.value, p.expected,
@@ -157,10 +195,10 @@ def _line(lines: dict[tuple[str, ...], int], path: str) -> int | None:
     return next((lines[loc[:i]] for i in range(len(loc), 0, -1) if loc[:i] in lines), None)
 
 
-def load_plan(path: str | Path, study: Study) -> Plan:
+def load_plan(path: str | Path, study: Study, allow_below_no_load: bool = False) -> Plan:
     """Read and check a plan file (YAML), every problem with its key path and line."""
     data, lines = read_yaml(path, "plan", "inverters:, ess:")
-    return validate_plan(data, study, str(path), lines)
+    return validate_plan(data, study, str(path), lines, allow_below_no_load)
 
 
 def plan_yaml(plan: Plan) -> str:
@@ -275,8 +313,8 @@ class PlanEvaluation:
 
 def evaluate(study: Study, plan: Plan, baseline: ProfileResult | None = None,
              keep: bool = False, progress: ProgressLike = None,
-             sites: pd.DataFrame | None = None, near: Plan | None = None
-             ) -> PlanEvaluation:
+             sites: pd.DataFrame | None = None, near: Plan | None = None,
+             allow_below_no_load: bool = False) -> PlanEvaluation:
     """Simulate the plan in the study's network and value it against the network without
     it (``baseline``: that network's profile, simulated when not given). ``keep``: also
     keep the simulation with the plan (``simulated``). ``progress``
@@ -290,8 +328,9 @@ def evaluate(study: Study, plan: Plan, baseline: ProfileResult | None = None,
     also solves the network with this plan are taken from it
     (:func:`essize.network.simulate_fleet`), the figures equal to a simulation afresh to
     the solver's tolerance (the network with ``near`` is simulated afresh, or reused
-    from this process's cache)."""
-    problems = check_plan(study, plan)
+    from this process's cache). ``allow_below_no_load``: accept thresholds below U_0
+    (:func:`check_plan`)."""
+    problems = check_plan(study, plan, allow_below_no_load)
     if problems:
         raise ConfigError(problems, study=study.name or "<study>")
     sites = candidate_sites(study) if sites is None else sites

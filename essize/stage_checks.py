@@ -22,10 +22,15 @@ from essize.errors import MISSING, ConfigError, ModelError, Problem
 def check_stages(study: Study) -> None:
     """Raise :class:`ConfigError` (every problem, keyed) for what the commands would refuse
     as bad input in the study's cheap stages (a run whose figures overflow is one problem
-    at ``run``)."""
+    at ``run``): first the sizing's controller thresholds within [U_0, U_max]
+    (:func:`essize.sizing.thresholds.sizing_threshold_problems`), then the runs."""
     from essize.regen import regen
+    from essize.sizing.thresholds import sizing_threshold_problems
     from essize.timetable import plan, run_fleet
 
+    problems = sizing_threshold_problems(study)
+    if problems:
+        raise ConfigError(problems)
     if study.line is not None and study.timetable is not None:
         plan(study)
     if study.run is not None:

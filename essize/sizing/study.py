@@ -29,7 +29,7 @@ from essize.sizing.economics import Economics
 from essize.sizing.program import DEFAULT_SOLVER
 from essize.sizing.program_cache import solve_cached
 from essize.sizing.solution import ZERO_KW, ZERO_KWH, SiteSolution, no_investment
-from essize.sizing.thresholds import controller_thresholds
+from essize.sizing.thresholds import controller_thresholds, sizing_threshold_problems
 from essize.sizing.trials import Coupled
 from essize.sizing.verification import supply_energy, verify_coupled, verify_sizing
 from essize.sizing.windows import SiteData, profile_windows
@@ -195,6 +195,9 @@ def size(study: Study, solver: str = DEFAULT_SOLVER, verify: bool = True,
         raise ConfigError([Problem("--solver", solver, "one of the installed solvers: "
                                    + ", ".join(cp.installed_solvers()))], study=name)
     solver = solver.upper()
+    problems = sizing_threshold_problems(study)
+    if problems:
+        raise ConfigError(problems, study=name)
     sites, ess_sites, inv_sites = sizing_sites(study)
     prof = prof or profile_cached(study, sites, progress=bar)
     forward_ac, _, forward_dc = supply_energy(prof)

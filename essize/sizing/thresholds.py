@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from essize.config import Study
+from essize.errors import Problem
 from essize.network import NetworkModel
 
 if TYPE_CHECKING:
@@ -40,6 +41,66 @@ def threshold_range(study: Study) -> tuple[float, float]:
     U_0 to the regeneration limit U_max."""
     model = NetworkModel.from_study(study)
     return float(np.max(model.u0_v)), float(model.u_regen_max_v)
+
+
+ALLOW_BELOW_NO_LOAD = "--allow-below-no-load"   # the option that accepts a threshold below U_0
+
+
+def threshold_problem(path: str, value: float | None, span: tuple[float, float],
+                      allow_below_no_load: bool = False, *, upper_only: bool = False
+                      ) -> Problem | None:
+    """The problem of a controller threshold [V] outside the span it may take, [U_0, U_max]
+    (:func:`threshold_range`), or None.
+
+    Above U_max (the trains' regeneration limit) the trains' braking choppers burn the
+    energy before the device takes any. Below U_0 (the highest substation no-load
+    voltage) an inverter returns, and an ESS charging there stores, the rectifiers' own
+    power from the AC side; that is refused unless ``allow_below_no_load``.
+    ``upper_only``: a discharge threshold, which sits below U_0 by design (at the nominal
+    voltage by default), is held to U_max only."""
+    if value is None:
+        return None
+    u0, top = span
+    if value > top:
+        return Problem(path, value, f"at most the trains' regeneration limit U_max = "
+                       f"{top:g} V (supply.regen_max_voltage_v): above it the trains' "
+                       "braking choppers burn the energy before the device takes any")
+    if value < u0 and not (upper_only or allow_below_no_load):
+        return Problem(path, value, f"at least the highest substation no-load voltage U_0 = "
+                       f"{u0:.1f} V: below it the device takes the rectifiers' own power "
+                       f"(accepted, with a warning, by {ALLOW_BELOW_NO_LOAD})")
+    return None
+
+
+def below_no_load_warning(path: str, value: float, u0: float) -> str:
+    """The warning for a threshold below U_0 accepted by ``--allow-below-no-load``."""
+    return (f"{path} = {value:g} V is below the highest substation no-load voltage U_0 = "
+            f"{u0:.1f} V: the device takes the rectifiers' own power as well as regenerated "
+            "power, and its figures count both")
+
+
+def sizing_thresholds(study: Study) -> list[tuple[str, float | None, bool]]:
+    """The study's own controller thresholds as (key, value [V], upper_only):
+    ``sizing.ess_charge_above_v``, ``sizing.ess_discharge_below_v`` (held to U_max only)
+    and ``sizing.inverter_on_voltage_v``; empty without a sizing block."""
+    sz = study.sizing
+    if sz is None:
+        return []
+    return [("sizing.ess_charge_above_v", sz.ess_charge_above_v, False),
+            ("sizing.ess_discharge_below_v", sz.ess_discharge_below_v, True),
+            ("sizing.inverter_on_voltage_v", sz.inverter_on_voltage_v, False)]
+
+
+def sizing_threshold_problems(study: Study, allow_below_no_load: bool = False
+                              ) -> list[Problem]:
+    """The study's own controller thresholds (:func:`sizing_thresholds`) within their span
+    (:func:`threshold_problem`); none without a sizing or a supply block."""
+    if study.supply is None or not study.supply.substations:
+        return []
+    span = threshold_range(study)
+    found = [threshold_problem(key, value, span, allow_below_no_load, upper_only=upper)
+             for key, value, upper in sizing_thresholds(study)]
+    return [p for p in found if p is not None]
 
 
 def threshold_trials(alt: AlternativeResult,
