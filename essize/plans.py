@@ -140,15 +140,24 @@ def check_plan(study: Study, plan: Plan, allow_below_no_load: bool = False
     if not study.supply.substations:
         return problems
     span = threshold_range(study)
-    given = [(f"inverters.{k}.on_voltage_v", inv.on_voltage_v, False)
-             for k, inv in enumerate(plan.inverters)]
-    for k, ess in enumerate(plan.ess):
-        given += [(f"ess.{k}.charge_above_v", ess.charge_above_v, False),
-                  (f"ess.{k}.discharge_below_v", ess.discharge_below_v, True)]
-    for path, value, upper in given:
+    for path, value, upper in plan_thresholds(plan):
         found = threshold_problem(path, value, span, allow_below_no_load, upper_only=upper)
         problems += [found] if found is not None else []
     return problems + sizing_threshold_problems(study, allow_below_no_load)
+
+
+def plan_thresholds(plan: Plan) -> list[tuple[str, float | None, bool]]:
+    """The plan's controller thresholds as (key path, value [V], upper_only), as
+    :func:`essize.sizing.thresholds.sizing_thresholds` gives the study's: each inverter's
+    ``on_voltage_v``, each ESS's ``charge_above_v`` and ``discharge_below_v`` (held to
+    U_max only)."""
+    out: list[tuple[str, float | None, bool]] = [
+        (f"inverters.{k}.on_voltage_v", inv.on_voltage_v, False)
+        for k, inv in enumerate(plan.inverters)]
+    for k, ess in enumerate(plan.ess):
+        out += [(f"ess.{k}.charge_above_v", ess.charge_above_v, False),
+                (f"ess.{k}.discharge_below_v", ess.discharge_below_v, True)]
+    return out
 
 
 def plan_warnings(study: Study, plan: Plan) -> list[str]:
@@ -158,12 +167,9 @@ def plan_warnings(study: Study, plan: Plan) -> list[str]:
     if study.supply is None or not study.supply.substations:
         return []
     u0 = threshold_range(study)[0]
-    given = [(f"inverters.{k}.on_voltage_v", inv.on_voltage_v)
-             for k, inv in enumerate(plan.inverters)]
-    given += [(f"ess.{k}.charge_above_v", e.charge_above_v) for k, e in enumerate(plan.ess)]
-    given += [(key, value) for key, value, upper in sizing_thresholds(study) if not upper]
-    return [below_no_load_warning(path, value, u0) for path, value in given
-            if value is not None and value < u0]
+    return [below_no_load_warning(path, value, u0)
+            for path, value, upper in plan_thresholds(plan) + sizing_thresholds(study)
+            if not upper and value is not None and value < u0]
 
 
 def validate_plan(data: Any, study: Study, source: str = "<dict>",

@@ -12,11 +12,11 @@ worker the sweep already uses the cores. ``ESSIZE_WORKERS`` sets the pool's size
 (default: the cores this process may use; 1: no pool).
 
 The pool pays only for enough work: a caller gives the least total work worth it
-(``min_work``, in the units of :func:`_size`), and less runs in-process (a small
-profile simulates faster in one process than a worker forked before the compiled network
-kernel was loaded takes to load it). When the pool is first made, the largest job runs here first:
-whatever the jobs share and load on first use (the kernel's machine code) is then loaded
-before the fork, and the workers inherit it.
+(``min_work``, in the units of :func:`_size`), and less runs in-process (a small profile
+simulates faster in one process than a worker forked before the compiled network kernel
+was loaded takes to load it). When the pool is first made, the largest job runs here
+first: whatever the jobs share and load on first use (the kernel's machine code) is then
+loaded before the fork, and the workers inherit it.
 
 :func:`submit_runs` starts work on the pool and returns at once (the sizing's programs
 of the alternatives outside the network loop, solved while the loop runs); until its
