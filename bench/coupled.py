@@ -1,25 +1,25 @@
 """Benchmark of the network-consistent sizing (run as ``python bench/coupled.py [CASE]``).
 
-``essize size configs/example-metro.yaml`` with the network in the loop
-(:mod:`essize.sizing.coupling`), for the cases of the network-consistent sizing issue:
+``essize size configs/example-metro.yaml`` with every alternative's network in the loop
+(the default, :mod:`essize.sizing.coupling`), for the cases of the storage issue:
 
-- ``sourced``: the example at its sourced costs, all four alternatives;
+- ``sourced``: the example at its sourced costs, all four alternatives (aim: under 30 s);
 - ``inverters100``: inverters at 100 EUR/kW, ``none`` and ``reversible``;
-- ``supercaps``: supercapacitors at 1,500 EUR/kWh, energy at 0.15 EUR/kWh, ``none``,
-  ``ess`` and ``both``, both with the network in the loop (``sizing.network_in_loop``; by
-  default only ``reversible`` is);
+- ``supercaps``: supercapacitors at 1,500 EUR/kWh, energy and export at 0.15 EUR/kWh, all
+  four alternatives (aim: under 90 s);
 - ``demand100``: the sourced case with a demand charge of 100 EUR/kW/yr on each
   substation's 15-min metered peak (an illustrative tariff, not a default: the example
   has none), so that the sites' programs are joined (:mod:`essize.sizing.joint`).
 
-Prints per case the wall time of the whole sizing (the example's baseline network
-simulated first, outside the timing, as a sweep has it cached), and per investing
-alternative the predicted and simulated saving [MWh/yr] and net benefit [EUR/yr], their
-differences and the iterations. Aims (the issue): predicted and simulated within 5 %;
-the sourced case under 60 s on the 2-core benchmark machine. BLAS is pinned to one
-thread. No argument: every case. ``--plans DIR``: each chosen plan written as
-``DIR/CASE-ALTERNATIVE.yaml`` (the schema of ``essize evaluate``; ``bench/perturb.py`` reads
-it). Each case's figures are recorded in docs/benchmarks.md as ``coupled CASE``.
+Prints per case the wall time of the whole sizing from a fresh session (the example's
+baseline network simulated too, as ``essize size`` does; the process's start and the
+study's reading are ``bench/commands.py``'s), and per investing alternative the predicted
+and simulated saving [MWh/yr] and net benefit [EUR/yr], their differences and the
+iterations. Aims (the issues): predicted and simulated within 5 %; the times above on the
+2-core benchmark machine. BLAS is pinned to one thread. No argument: every case.
+``--plans DIR``: each chosen plan written as ``DIR/CASE-ALTERNATIVE.yaml`` (the schema of
+``essize evaluate``; ``bench/perturb.py`` reads it). Each case's figures are recorded in
+docs/benchmarks.md as ``coupled CASE``.
 """
 
 from __future__ import annotations
@@ -39,28 +39,27 @@ CASES = {
     "supercaps": {"sizing.technologies": [{"preset": "supercapacitor",
                                            "energy_cost_eur_per_kwh": 1500.0}],
                   "sizing.energy_price_eur_per_kwh": 0.15,
-                  "sizing.export_price_eur_per_kwh": 0.15,
-                  "sizing.alternatives": ["none", "ess", "both"],
-                  "sizing.network_in_loop": ["ess", "both"]},
+                  "sizing.export_price_eur_per_kwh": 0.15},
     "demand100": {"sizing.demand_charge_eur_per_kw_year": 100.0},
 }
+AIMS = {"sourced": " (aim < 30 s)", "supercaps": " (aim < 90 s)"}
 
 
 def run(name: str, plans: Path | None = None) -> None:
+    from essize import session
     from essize.config import load_study, study_with
     from essize.plans import plan_of, plan_yaml
-    from essize.profiles import candidate_sites, profile_cached
     from essize.sizing import size
 
     study = study_with(load_study(ROOT / "configs" / "example-metro.yaml"), CASES[name])
-    profile_cached(study, candidate_sites(study))          # the baseline, as cached
-    t0 = time.perf_counter()
-    result = size(study)
-    elapsed = time.perf_counter() - t0
+    with session.use(session.Session()):       # nothing cached: the baseline simulated too
+        t0 = time.perf_counter()
+        result = size(study)
+        elapsed = time.perf_counter() - t0
     print(f"case {name}: essize size {elapsed:.1f} s, best {result.best}")
     bench = f"coupled {name}"
-    record(bench, "essize size, the baseline network cached"
-           + (" (aim < 60 s)" if name == "sourced" else ""), elapsed, "s")
+    record(bench, "essize size, the baseline network simulated too"
+           + AIMS.get(name, ""), elapsed, "s")
     per = result.verification["alternatives"] if result.verification else {}
     if not per:
         print("  no alternative invests")

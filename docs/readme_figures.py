@@ -112,7 +112,7 @@ BLOCKS: dict[str, Block] = {
                           r"^│ capital ", r"^│ annual saving", r"^│ net annual benefit ",
                           r"^│ recovered: ", r"^│ returned by inverters ",
                           r"^│ fall in burnt energy ", r"^│ saved by bonding ",
-                          r"^│ simple payback ")),)),
+                          r"^│ discounted payback ")),)),
     "bad-input": Block("essize regen --set train.mass_t=-1 --set train.mass_tt=3",
                        subs=(ROOT_SUB, (r"expected one of: .*", "expected one of: ...")),
                        exit_code=2),

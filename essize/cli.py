@@ -162,6 +162,10 @@ SetOpt = Annotated[list[str] | None, typer.Option(
     "--set", help="Override a study key: dotted.key=value (repeatable).",
     metavar="KEY=VALUE", show_default=False)]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON object instead of tables.")]
+FastOpt = Annotated[bool, typer.Option(
+    "--fast", help="Screening: size every alternative in the nearest-site picture alone "
+    "(sizing.network_in_loop empty) and verify it after; seconds, not the network's "
+    "optimum, not for a decision.")]
 
 
 def _version(value: bool) -> None:
@@ -414,6 +418,7 @@ def size_cli(
     out_dir: Annotated[Path | None, typer.Option(
         "--out", help="Write the sizes per alternative and site (CSV), the verification "
         "and the optimal state of charge here.", show_default=False)] = None,
+    fast: FastOpt = False,
 ) -> None:
     """Size ESS and reversible substations: alternatives, costs, payback, verification."""
     from essize.report.terminal import sizing_tables, write_sizing_outputs
@@ -423,7 +428,7 @@ def size_cli(
         _check_outputs(("--out", out_dir, True))
         s = _load(study, overrides, warn=True)
         with progress_for(as_json) as bar:
-            result = size(s, solver=solver, progress=bar)
+            result = size(s, solver=solver, progress=bar, fast=fast)
             if out_dir is not None:
                 bar.stage("writing the outputs")
             written = write_sizing_outputs(result, out_dir) if out_dir is not None else []
@@ -488,6 +493,7 @@ def run_cli(
         "--out", help="Write report.html, report.md, tables, time series, the resolved "
         "study and a manifest here (replaced only when complete).",
         show_default=False)] = None,
+    fast: FastOpt = False,
 ) -> None:
     """The whole pipeline: timetable, network, profiles, sizing and verification."""
     from essize.config import default_run_study_path
@@ -502,7 +508,7 @@ def run_cli(
         path = study if study is not None else default_run_study_path()
         s = _warned(load_study(path, overrides or []))
         with progress_for(as_json) as bar:
-            result = run_study(s, solver=solver, progress=bar)
+            result = run_study(s, solver=solver, progress=bar, fast=fast)
             if out_dir is not None:
                 bar.stage("writing the report")
             written = (write_run(result, out_dir, source=path, solver=solver,

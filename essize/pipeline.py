@@ -40,13 +40,14 @@ class RunResult:
 
 
 def run_study(study: Study, *, solver: str = "CLARABEL", verify: bool = True,
-              progress: ProgressLike = None) -> RunResult:
+              progress: ProgressLike = None, fast: bool = False) -> RunResult:
     """Timetable, network, profiles, sizing and verification of a study with ``line:``,
     ``timetable:`` and ``supply:`` blocks (``sizing:`` optional; without it the run ends
     with the profiles). ``progress`` (:mod:`essize.progress`; or a callable told each
     stage's name) hears the stages: the timetable, the network simulations (a count of
     scenarios x periods), the sizing's programs (a count of alternatives), each
-    network-consistent alternative's iterations, the verification."""
+    network-consistent alternative's iterations, the verification. ``fast``: the sizing's
+    screening (:func:`essize.sizing.size`)."""
     from essize.profiles import profile_cached, timetable_cached
     from essize.regen import regen
     from essize.sizing import size, sizing_sites
@@ -65,7 +66,7 @@ def run_study(study: Study, *, solver: str = "CLARABEL", verify: bool = True,
     prof = profile_cached(study, sites, tt=tt if not study.scenarios else None, progress=p)
     sized = None
     if study.sizing is not None:
-        sized = size(study, solver=solver, verify=verify, prof=prof, progress=p)
+        sized = size(study, solver=solver, verify=verify, prof=prof, progress=p, fast=fast)
     return RunResult(study, tt, prof, sized, run, time.perf_counter() - t0)
 
 

@@ -45,7 +45,7 @@ from essize.config import (
 from essize.errors import MISSING, ConfigError, Problem
 from essize.profiles import ProfileResult, candidate_sites, profile_cached
 from essize.progress import ProgressLike, prefixed
-from essize.sizing.economics import Economics
+from essize.sizing.economics import Economics, convention_dict
 from essize.sizing.thresholds import (
     below_no_load_warning,
     controller_thresholds,
@@ -307,6 +307,8 @@ class PlanEvaluation:
     bonding_mwh_per_year: float
     discharged_mwh_per_year: dict[str, float]
     metered_peak_reduction_kw: float = 0.0
+    # the economic convention the figures follow (essize.sizing.economics.convention_dict)
+    economics: dict[str, Any] = field(default_factory=dict)
     simulated: ProfileResult | None = field(repr=False, default=None)
 
     def to_dict(self) -> dict[str, Any]:
@@ -369,10 +371,12 @@ def evaluate(study: Study, plan: Plan, baseline: ProfileResult | None = None,
     discharged = results.discharge_by_site_mwh(with_plan) if not plan.is_empty else {}
     techs = {t.name: t for t in study.sizing.technologies}
     capital = om = annualised = 0.0
+    outlays = []
     for inv in plan.inverters:
         capital += econ.capex_inv * inv.power_kw
         om += econ.om_inv * econ.capex_inv * inv.power_kw
         annualised += econ.a_inv * inv.power_kw
+        outlays += econ.outlays(inv.power_kw, [])
     site_energy = {}
     for e in plan.ess:
         site_energy[e.site] = site_energy.get(e.site, 0.0) + e.energy_kwh
@@ -385,6 +389,7 @@ def evaluate(study: Study, plan: Plan, baseline: ProfileResult | None = None,
         dis_kwh = discharged.get(e.site, 0.0) * 1e3 * e.energy_kwh / site_energy[e.site]
         annualised += (econ.energy_cost(t, e.energy_kwh, dis_kwh)
                        + econ.om_e[t] * e.energy_kwh + econ.a_p[t] * e.power_kw)
+        outlays += econ.outlays(0.0, [(t, e.energy_kwh, e.power_kw, dis_kwh)])
     demand = peak_fall = 0.0
     if econ.demand_charge > 0:
         # the metered peak of each substation, signed: a plan that raises a substation's
@@ -396,7 +401,7 @@ def evaluate(study: Study, plan: Plan, baseline: ProfileResult | None = None,
         demand = econ.demand_charge * peak_fall
     saving += demand
     net = saving - annualised
-    payback = 0.0 if capital <= 0 else (capital / (saving - om) if saving > om else None)
+    payback = econ.payback_years(outlays, saving, om)
     return PlanEvaluation(
         plan=plan, capital_eur=capital, annualised_cost_eur_per_year=annualised,
         om_eur_per_year=om, annual_saving_eur_per_year=saving,
@@ -411,7 +416,7 @@ def evaluate(study: Study, plan: Plan, baseline: ProfileResult | None = None,
         curtailed_reduction_mwh_per_year=e0["curtailed"] - e1["curtailed"],
         bonding_mwh_per_year=bonding,
         discharged_mwh_per_year=discharged, metered_peak_reduction_kw=peak_fall,
-        simulated=with_plan if keep else None)
+        economics=convention_dict(study), simulated=with_plan if keep else None)
 
 
 def bonded_study(study: Study, ess_sites: list[str]) -> Study:

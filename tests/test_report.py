@@ -177,7 +177,8 @@ def test_decision_states_the_plan_and_its_figures(small_run) -> None:
                  f"saves {fmt.number(alt.annual_saving_eur, 'x_eur_per_year')} EUR/yr",
                  f"net benefit is {fmt.number(alt.net_benefit_eur, 'x_eur')} EUR/yr",
                  f"NPV of {fmt.number(alt.npv_eur, 'npv_eur')} EUR",
-                 f"pays back in {fmt.number(alt.payback_years, 'payback_years')} years",
+                 f"pays back, discounted, in "
+                 f"{fmt.number(alt.payback_years, 'payback_years')} years",
                  f"recovers {fmt.number(alt.recovered_mwh_per_year, 'x_mwh_per_year')} "
                  f"MWh/yr",
                  f"{fmt.number(share, 'share_pct')} % of the "

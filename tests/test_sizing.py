@@ -494,8 +494,11 @@ def test_alternatives_report_and_best(metro_sizing) -> None:
     alts = d["alternatives"]
     assert alts["none"]["recovered_mwh_per_year"] == 0.0
     assert alts["none"]["capital_cost"] == 0.0
-    for name in ("ess", "reversible"):           # a superset is never worse
-        assert alts["both"]["net_annual_benefit"] >= alts[name]["net_annual_benefit"]
+    # the screening's both is its own joint program (its own attribution of the burnt
+    # energy), never another alternative's plan put in its place
+    assert not alts["both"]["note"]
+    assert alts["both"]["sites"] != alts["ess"]["sites"]
+    assert alts["both"]["sites"] != alts["reversible"]["sites"]
     best = max(alts, key=lambda a: alts[a]["net_annual_benefit"])
     assert d["best"] == best
     for alt in alts.values():
@@ -513,6 +516,11 @@ def test_alternatives_report_and_best(metro_sizing) -> None:
     assert s["solve_time_s"] > 0
     v = d["verification"]
     assert set(v) >= {"predicted_mwh_per_year", "simulated_mwh_per_year", "difference_pct"}
+    # every investing alternative verified in the network, each marked as a screening
+    investing = {a for a, alt in alts.items() if alt["recovered_mwh_per_year"] > 0}
+    assert investing == {"ess", "reversible", "both"}
+    assert set(v["alternatives"]) == investing
+    assert not any(row["network_in_loop"] for row in v["alternatives"].values())
 
 
 # --------------------------------------------------------------------------------------

@@ -82,10 +82,10 @@ class Sizing(StrictModel):
     inverter_on_voltage_v: Positive | None = Field(
         None, description="verification: inverter threshold [V]")
     network_in_loop: list[Literal["ess", "reversible", "both"]] = Field(
-        default_factory=lambda: ["reversible"],
-        description="alternatives sized with the network simulation in the loop; the "
-                    "others with the nearest-site picture and verified after (default: "
-                    "reversible; storage in the loop is slow so far, see data/README.md)")
+        default_factory=lambda: ["ess", "reversible", "both"],
+        description="alternatives sized with the network simulation in the loop "
+                    "(default: every one); any left out is sized in the nearest-site "
+                    "picture and verified after, a screening (essize size --fast: none)")
 
     @property
     def export_price(self) -> float:

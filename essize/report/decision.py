@@ -168,8 +168,9 @@ def decision_sentences(result: RunResult) -> list[str]:
              f"and O&M included) its net benefit is "
              f"{_n(best.net_benefit_eur, 'x_eur_per_year')} EUR/yr, an NPV of "
              f"{_n(best.npv_eur, 'npv_eur')} EUR over {_n(sz.project_life_years, None)} "
-             f"years at {_n(100 * sz.discount_rate, None)} %, and it pays back in "
-             + ("never (its saving does not cover its O&M)." if pay is None
+             f"years at {_n(100 * sz.discount_rate, None)} % (each device's capital as its "
+             f"equivalent annual cost over its own life), and it pays back, discounted, in "
+             + ("never (its net benefit is not positive)." if pay is None
                 else f"{_n(pay, 'payback_years')} years."))
     share = 100 * best.recovered_mwh_per_year / burnt if burnt > 0 else None
     rec = (f"It recovers {_n(best.recovered_mwh_per_year, _MWH)} MWh/yr"
@@ -297,8 +298,11 @@ def alternatives_table(sizing: SizingResult) -> fmt.Table:
     t.notes.append(f"Burnt in braking resistors without any device: "
                    f"{_n(sizing.burnt_mwh_per_year, _MWH)} MWh/yr (the most any "
                    f"alternative can recover). Net benefit: annual saving minus annualised "
-                   f"cost; NPV over the project life; payback: capital over (saving - O&M), "
-                   f"'never' when the saving does not cover the O&M.")
+                   f"cost, each device's capital as its equivalent annual cost over its own "
+                   f"life (storage: calendar or cycle life); NPV: that net benefit over the "
+                   f"appraisal period, the same as cash flows with replacements and a "
+                   f"residual value; payback: discounted, 'never' when the net benefit is "
+                   f"not positive.")
     return t
 
 

@@ -491,7 +491,7 @@ def evaluation_table(ev: PlanEvaluation, title: str) -> Table:
             ("fall in curtailed traction", ev.curtailed_reduction_mwh_per_year, "MWh/yr"),
             ("saved by bonding the tracks at the ESS sites (not counted above)",
              ev.bonding_mwh_per_year, "MWh/yr"),
-            ("simple payback", ev.payback_years, "yr")]
+            ("discounted payback", ev.payback_years, "yr")]
     key = {"EUR": "x_eur", "EUR/yr": "x_eur_per_year", "MWh/yr": "x_mwh_per_year",
            "yr": "payback_years"}
     for label, value, unit in rows:

@@ -52,9 +52,12 @@ class AlternativeResult:
 
     @property
     def npv_eur(self) -> float:
-        """Net present value over the project life [EUR]: the net annual benefit (saving
-        minus annualised cost, replacements included) times the annuity factor
-        1 / CRF(r, project life) (NREL/TP-462-5173, eq. 4-7)."""
+        """Net present value over the appraisal period [EUR]: the net annual benefit
+        (saving less the equivalent annual cost of each device over its life, and O&M)
+        times the annuity factor AF(r, appraisal) = 1 / CRF (NREL/TP-462-5173, eq. 4-7);
+        the convention of :data:`essize.sizing.economics.CONVENTION` (equal to the
+        discounted cash flows with replacements and a residual value,
+        :func:`~essize.sizing.economics.cash_flow_npv_eur`)."""
         return self.net_benefit_eur * self.econ.annuity_years
 
     @property
@@ -64,9 +67,9 @@ class AlternativeResult:
 
     @property
     def payback_years(self) -> float | None:
-        """Simple payback: capital over (annual saving - O&M) [yr]; None if it never pays
-        back, 0 with no capital."""
-        if self.capital_eur <= 0:
-            return 0.0
-        net = self.annual_saving_eur - self.om_eur
-        return self.capital_eur / net if net > 0 else None
+        """Discounted payback [yr]: when the saving less O&M, discounted, first covers the
+        capital and its replacements
+        (:func:`essize.sizing.economics.discounted_payback_years`); None if never (the net
+        benefit not positive), 0 with no capital."""
+        outlays = [o for s in self.sites.values() for o in s.outlays(self.econ)]
+        return self.econ.payback_years(outlays, self.annual_saving_eur, self.om_eur)

@@ -12,6 +12,20 @@ import numpy as np
 from essize.config import Study
 
 RATE_ZERO = 1e-9   # a discount rate below this counts as zero (the annuity is then 1 / n)
+PAYBACK_HORIZON_YEARS = 200   # a discounted payback later than this is "never" [yr]
+
+#: the one economic convention of essize (``economics.convention`` in the JSON)
+CONVENTION = "equivalent annual cost over each device's life"
+CONVENTION_TEXT = (
+    "each device's capital is paid as its equivalent annual cost, capital x CRF(r, its "
+    "life) (storage energy: its calendar or cycle life, whichever ends first), plus O&M; "
+    "the net benefit is the annual saving less those costs, and the NPV is that net "
+    "benefit over the appraisal period at the discount rate: the same as the discounted "
+    "cash flows of buying every device now, replacing it at the end of each life within "
+    "the period, and crediting at the period's end its residual value (the present value "
+    "of the annual cost payments left on its current life). The payback is discounted: "
+    "the year in which the saving less O&M, discounted, first covers the capital and the "
+    "replacements paid so far (never when the net benefit is not positive)")
 
 
 def crf(rate: float, years: float) -> float:
@@ -90,6 +104,35 @@ class Economics:
     planes: dict[str, tuple[np.ndarray, np.ndarray]] | None = None
     rate: float = 0.07                       # the discount rate, for the exact cost [-]
     life: dict[str, tuple[float, float]] | None = None   # calendar life [yr], N x window
+    inverter_life: float = 25.0              # the inverters' service life [yr]
+
+    def outlays(self, inverter_kw: float,
+                ess: list[tuple[str, float, float, float]]) -> list[Outlay]:
+        """The capital of a plan's devices with their lives, for the cash flows of the
+        convention (:data:`CONVENTION`): an inverter of ``inverter_kw`` [kW] (its life),
+        and per ESS part (technology, E [kWh], P [kW], annual discharge [kWh/yr]) its
+        converter (calendar life) and its energy (calendar or cycle life, whichever ends
+        first, as :meth:`energy_cost`)."""
+        out = []
+        if inverter_kw > 0:
+            out.append(Outlay(self.capex_inv * inverter_kw, self.inverter_life))
+        for tech, e_kwh, p_kw, discharged_kwh in ess:
+            cal, nw = self.life[tech] if self.life is not None else (
+                1.0 / max(self.a_e[tech] / self.capex_e[tech], 1e-12)
+                if self.capex_e[tech] > 0 else 1.0, math.inf)
+            if p_kw > 0 and self.capex_p[tech] > 0:
+                out.append(Outlay(self.capex_p[tech] * p_kw, cal))
+            if e_kwh > 0 and self.capex_e[tech] > 0:
+                years = cal if discharged_kwh <= 0 else min(cal, nw * e_kwh / discharged_kwh)
+                out.append(Outlay(self.capex_e[tech] * e_kwh, years))
+        return out
+
+    def payback_years(self, outlays: list[Outlay], saving_eur: float, om_eur: float
+                      ) -> float | None:
+        """The convention's (discounted) payback of ``outlays`` saving ``saving_eur`` a
+        year at an O&M of ``om_eur`` a year [yr]; None: never
+        (:func:`discounted_payback_years`)."""
+        return discounted_payback_years(outlays, saving_eur - om_eur, self.rate)
 
     def replacement(self, tech: str) -> tuple[np.ndarray, np.ndarray]:
         """The planes (A [kEUR/MWh/yr], B [kEUR/MWh]) under the energy part's annual cost."""
@@ -143,5 +186,101 @@ class Economics:
                                                t.cycle_life * (t.soc_max - t.soc_min))
                     for t in techs},
             rate=r, life={t.name: (t.calendar_life_years,
-                                   t.cycle_life * (t.soc_max - t.soc_min)) for t in techs})
+                                   t.cycle_life * (t.soc_max - t.soc_min)) for t in techs},
+            inverter_life=sz.inverter.life_years)
 
+
+
+# --------------------------------------------------------------------------------------
+# The economic convention: cash flows over the appraisal period
+
+
+def annuity_factor(rate: float, years: float) -> float:
+    """Present value of 1 EUR a year at each year's end for ``years`` years at ``rate``:
+    AF = (1 - (1 + r)^-n) / r = 1 / CRF(r, n) [yr] (NREL/TP-462-5173, eq. 4-7); n at
+    r = 0."""
+    return 1.0 / crf(rate, years) if years > 0 else 0.0
+
+
+@dataclass(frozen=True)
+class Outlay:
+    """A device's capital [EUR], paid now and again at the end of each ``life_years``."""
+
+    capital_eur: float
+    life_years: float
+
+
+def residual_value_eur(outlay: Outlay, rate: float, years: float) -> float:
+    """The outlay's residual value at the end of an appraisal of ``years`` [EUR]: the
+    present value then of the equivalent annual cost payments left on the life it is in,
+    C AF(r, L - a) / AF(r, L), with a = years mod L its age (0 at the end of a life). The
+    convention's value of the years a device serves beyond the appraisal (the "economic"
+    residual value, e.g. EC DG REGIO, "Guide to Cost-Benefit Analysis of Investment
+    Projects", 2014, sec. 2.8; with it the discounted cash flows equal the equivalent
+    annual cost over the period, :func:`cash_flow_npv_eur`)."""
+    age = math.fmod(years, outlay.life_years)
+    if age <= 1e-9 * outlay.life_years:
+        return 0.0
+    return (outlay.capital_eur * annuity_factor(rate, outlay.life_years - age)
+            / annuity_factor(rate, outlay.life_years))
+
+
+def replacements(outlay: Outlay, horizon_years: float) -> list[float]:
+    """The times of the outlay's replacements before ``horizon_years`` [yr]: L, 2L, ..."""
+    times, k = [], 1
+    while k * outlay.life_years < horizon_years - 1e-9:
+        times.append(k * outlay.life_years)
+        k += 1
+    return times
+
+
+def cash_flow_npv_eur(outlays: list[Outlay], annual_eur: float, rate: float,
+                      years: float) -> float:
+    """NPV of the cash flows over ``years`` [EUR]: every outlay's capital now, its
+    replacements at the end of each life within the period, ``annual_eur`` (saving less
+    O&M) at each year's end, and each outlay's residual value
+    (:func:`residual_value_eur`) at the period's end, discounted at ``rate``. Equal to
+    (annual_eur - sum C CRF(r, L)) AF(r, years), the convention's NPV, for any lives."""
+    v = 1.0 / (1.0 + rate)
+    total = annual_eur * annuity_factor(rate, years)
+    for o in outlays:
+        total -= o.capital_eur
+        total -= sum(o.capital_eur * v**t for t in replacements(o, years))
+        total += residual_value_eur(o, rate, years) * v**years
+    return total
+
+
+def discounted_payback_years(outlays: list[Outlay], annual_eur: float, rate: float,
+                             horizon_years: float = PAYBACK_HORIZON_YEARS) -> float | None:
+    """The discounted payback [yr]: the first time the cumulative discounted cash flow
+    (every outlay's capital now and its replacements when paid; ``annual_eur``, saving
+    less O&M, at each year's end) is no longer negative, linear within the year; 0 with no
+    capital; None (never) when the equivalent annual net benefit, ``annual_eur`` less
+    sum C CRF(r, L), is not positive (then the cumulative flow, residual value included,
+    is negative at every year's end) or it comes after ``horizon_years``."""
+    capital = sum(o.capital_eur for o in outlays)
+    if capital <= 0:
+        return 0.0
+    if annual_eur - sum(o.capital_eur * crf(rate, o.life_years) for o in outlays) <= 0:
+        return None
+    v = 1.0 / (1.0 + rate)
+    paid = sorted((t, o.capital_eur * v**t) for o in outlays
+                  for t in replacements(o, horizon_years))
+    cum, k = -capital, 0
+    for n in range(1, int(horizon_years) + 1):
+        while k < len(paid) and paid[k][0] < n:     # replacements paid during year n
+            cum -= paid[k][1]
+            k += 1
+        step = annual_eur * v**n
+        if cum + step >= 0:
+            return n - 1 + (-cum / step if cum < 0 else 0.0)
+        cum += step
+    return None
+
+
+def convention_dict(study: Study) -> dict[str, object]:
+    """The convention as the JSON gives it (``economics``)."""
+    sz = study.sizing
+    return {"convention": CONVENTION, "description": CONVENTION_TEXT,
+            "discount_rate": sz.discount_rate, "appraisal_years": sz.project_life_years,
+            "payback": "discounted"}

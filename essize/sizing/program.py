@@ -124,6 +124,11 @@ RETRY_OPTIONS: dict[str, tuple[dict[str, Any], ...]] = {
                  {}, {"equilibrate_enable": False},
                  {"static_regularization_constant": 1e-7, "max_iter": 500}),
 }
+# ... and then these solvers (those installed): the programs are linear, and HiGHS's
+# simplex ends optimal where an interior point stalls at "almost solved" on a trust region
+# a few watts wide round a small ESS (on the example's supercapacitor case, ESS of
+# 0.1 kWh / 12.5 kW at 1/128 of their size)
+FALLBACK_SOLVERS = ("HIGHS",)
 
 # the families of constraints, in the program's order (SiteProgram.families)
 FAMILIES = ("discharge", "capacity", "storage", "inverter", "intake_floor", "surplus",
@@ -679,16 +684,25 @@ class SiteProgram:
 
 
 def solve_problem(problem: cp.Problem, solver: str, label: str) -> tuple[str, float]:
-    """Solve a sizing program, retrying with ``RETRY_OPTIONS`` while the solver stops
-    short of optimal: its status and the time it took [s]. SolverError (InfeasibleError)
+    """Solve a sizing program, retrying with ``RETRY_OPTIONS`` and then the
+    ``FALLBACK_SOLVERS`` while the solver stops short of optimal: its status and the time
+    it took [s]. SolverError (InfeasibleError)
     unless the solver reports optimal: the programs are always feasible (no investment),
     so anything else is the solver's failure, never a result."""
     t0 = time.perf_counter()
-    for options in RETRY_OPTIONS.get(solver, ({},)):
+    def tries() -> Iterator[tuple[str, dict[str, Any]]]:
+        yield from ((solver, options) for options in RETRY_OPTIONS.get(solver, ({},)))
+        installed = cp.installed_solvers()     # asked only when the first stops short
+        yield from ((other, {}) for other in FALLBACK_SOLVERS
+                    if other != solver and other in installed)
+
+    for name, options in tries():
         try:
             with _quiet():
-                problem.solve(solver=solver, **options)
+                problem.solve(solver=name, **options)
         except cp.SolverError as exc:
+            if name != solver:
+                continue        # a fallback that fails leaves the first's verdict
             raise SolverError(f"{label}: the solver {solver} failed ({exc}); the program "
                               f"is always feasible (no investment), so this points at "
                               f"badly scaled data: check the costs and prices of the "

@@ -31,11 +31,25 @@ the plan if its simulated net benefit is higher by more than ``GAIN_TOL`` of it 
 already simulated in the search (a device removed, tried again after a round that did not
 gain) is not simulated again.
 
-The search has converged when f falls below ``SEARCH_MIN_STEP``: at its last steps (f
-halving from the last gain down to the least at or above ``SEARCH_MIN_STEP``) no size
-changed, no device removed or added and no threshold moved gains more than the
-tolerance. Every round that gains is followed by another, so a plan the search returns
-after converging has had its whole neighbourhood tried at those steps.
+**Screening.** In a study of several load scenarios, a round's trials are first
+simulated in its scenario of most days alone (:func:`screening_study`; on the example the
+weekday, 248 of 365 days and a third of the runs). A trial's gain there is estimated as
+k dS - dC: its change of annual saving in the screening, scaled by k, the plan's saving
+over the year over its saving in the screening, less its change of annualised cost. (On
+the example's supercapacitor ESS plan these estimates correlate with the year's gains at
+0.996, the unscaled screened net benefit at 0.65: the costs are the year's, the saving
+a part's.) Only the ``SCREEN_KEEP`` trials with the largest estimated gain (and a
+positive one), and the plan with every site's best of those changes at once, are
+simulated in every scenario, and only those full figures move the plan. A round is a
+screened one while it gains; the round that would end the search (no full trial gains
+and f is about to fall below ``SEARCH_MIN_STEP``) simulates every trial in every
+scenario instead, and if one gains the search goes on from it. (In full rounds the
+example's supercapacitor case took 1,287 trials for ``ess``, 0.1 s of one core each.)
+
+The search has converged when f falls below ``SEARCH_MIN_STEP``: at its last step (the
+least at or above ``SEARCH_MIN_STEP``) no size changed, no device removed or added and
+no threshold moved gains more than the tolerance, every trial simulated in every
+scenario; at the steps between the last gain and that one, none gained in the screening.
 ``SEARCH_ROUNDS`` only bounds the time: a search stopped there says so
 (:class:`SearchEnd`, in the verification and the report), since its plan's
 neighbourhood may still hold a better one. (A cap of 10 rounds stopped the example's
@@ -53,8 +67,8 @@ from typing import Any
 
 import numpy as np
 
-from essize.config import Study, Technology
-from essize.plans import PlanEvaluation, plan_of, plan_yaml
+from essize.config import Study, Technology, study_with
+from essize.plans import PlanEvaluation, plan_of
 from essize.profiles import candidate_sites
 from essize.progress import NO_PROGRESS, Progress
 from essize.sizing.alternative import AlternativeResult
@@ -68,6 +82,7 @@ SEARCH_STEP = 0.25        # the first relative change of a size [-]
 SEARCH_MAX_STEP = 0.5     # ... doubled after a round that gains, up to this [-]
 SEARCH_MIN_STEP = 0.06    # the search ends when the change falls below this [-]
 SEARCH_ROUNDS = 40        # rounds of trials at most: a bound on the time, not a criterion
+SCREEN_KEEP = 8           # trials of a screened round simulated in every scenario
 
 
 def neighbours(alt: AlternativeResult, labels: Labels, f: float,
@@ -126,6 +141,17 @@ def _trial(study: Study, alt: AlternativeResult, near: AlternativeResult | None 
                             near=near)
 
 
+def screening_study(study: Study) -> Study | None:
+    """The study with its scenario of most days alone (the first of those), on which a
+    round's trials are screened (the module docstring); None for a study of one
+    scenario (its trials are simulated in full at once)."""
+    scenarios = study.scenario_list
+    if len(scenarios) < 2:
+        return None
+    top = max(scenarios, key=lambda sc: sc.days_per_year)
+    return study_with(study, {"scenarios": [top.model_dump(exclude_none=True)]})
+
+
 def combined(alt: AlternativeResult, better: list[AlternativeResult]
              ) -> AlternativeResult | None:
     """``alt`` with the changes of every trial in ``better`` (best first) that changes a
@@ -144,19 +170,21 @@ def combined(alt: AlternativeResult, better: list[AlternativeResult]
 class SearchEnd:
     """How a local search ended: ``rounds`` run (``gains`` of them improving the plan),
     ``converged`` (the step fell below ``SEARCH_MIN_STEP``: no trial of the last rounds
-    gained) or stopped at ``SEARCH_ROUNDS``, the relative step ``step`` it ended at and the
-    plans it simulated (``trials``)."""
+    gained) or stopped at ``SEARCH_ROUNDS``, the relative step ``step`` it ended at, the
+    plans it simulated in every scenario (``trials``) and in the screening alone
+    (``screened``)."""
 
     rounds: int
     gains: int
     converged: bool
     step: float
     trials: int
+    screened: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return {"rounds": self.rounds, "gains": self.gains, "converged": self.converged,
                 "final_step": self.step, "trials": self.trials,
-                "round_cap": SEARCH_ROUNDS}
+                "screened_trials": self.screened, "round_cap": SEARCH_ROUNDS}
 
 
 def describe(end: dict[str, Any]) -> str:
@@ -166,13 +194,80 @@ def describe(end: dict[str, Any]) -> str:
 
     if end["converged"]:
         return (f"the local search converged in {rounds(end['rounds'])} ({end['gains']} "
-                f"improved the plan): at its last steps, down to "
+                f"improved the plan): at its last step, "
                 f"{200 * end['final_step']:.3g} % of a size, no size changed, no device "
                 f"removed or added and no threshold moved gains more than "
-                f"{100 * GAIN_TOL:.3g} % (and {GAIN_TOL_EUR:,.0f} EUR/yr)")
+                f"{100 * GAIN_TOL:.3g} % (and {GAIN_TOL_EUR:,.0f} EUR/yr), every trial "
+                f"simulated in every load scenario")
     return (f"the local search stopped at its cap of {rounds(end['round_cap'])} while still "
             f"finding gains (step {100 * end['final_step']:.0f} %): a better plan may lie "
             f"near this one")
+
+
+@dataclasses.dataclass
+class _Trials:
+    """The plans a search has simulated, by key: in every scenario (``seen``) and in the
+    screening study alone (``screened``; None: unsolved), each simulated once."""
+
+    study: Study
+    screen: Study | None
+    seen: dict[str, PlanEvaluation | None] = dataclasses.field(default_factory=dict)
+    screened: dict[str, PlanEvaluation | None] = dataclasses.field(default_factory=dict)
+
+    def key(self, alt: AlternativeResult) -> str:
+        return plan_of(self.study, alt).model_dump_json(exclude_none=True)
+
+    def evaluated(self, alts: list[AlternativeResult], near: AlternativeResult,
+                  screening: bool = False) -> list[PlanEvaluation | None]:
+        """The plans' evaluations (in the screening study alone if ``screening``), those
+        not yet simulated simulated together on the local cores."""
+        on, store = (self.screen, self.screened) if screening else (self.study, self.seen)
+        keys = [self.key(alt) for alt in alts]
+        todo = {k: alt for k, alt in zip(keys, alts, strict=True) if k not in store}
+        done = map_runs(_trial, [(on, alt, near) for alt in todo.values()])
+        store.update(zip(todo, done, strict=True))
+        return [store[k] for k in keys]
+
+    def shortlist(self, current: Coupled, trials: list[AlternativeResult]
+                  ) -> list[AlternativeResult]:
+        """The trials whose screened gain is largest (and positive), ``SCREEN_KEEP`` at
+        most, and the plan with every site's best of those changes at once (the module
+        docstring)."""
+        alt = current.alternative
+        here = self.evaluated([alt], alt, screening=True)[0]
+        evs = self.evaluated(trials, alt, screening=True)
+        full_saving = current.evaluation.annual_saving_eur_per_year
+        if here is None or here.annual_saving_eur_per_year <= 0 or full_saving <= 0:
+            return trials
+        # the screening's saving scaled to the year's at the plan (the costs are the
+        # year's already): gain ~ k dS - dC
+        k = full_saving / here.annual_saving_eur_per_year
+        gains = sorted(((k * (ev.annual_saving_eur_per_year - here.annual_saving_eur_per_year)
+                         - (ev.annualised_cost_eur_per_year
+                            - here.annualised_cost_eur_per_year), j)
+                        for j, ev in enumerate(evs) if ev is not None), reverse=True)
+        gains = [(g, j) for g, j in gains if g > 0]
+        keep = [trials[j] for _, j in gains[:SCREEN_KEEP]]
+        several = combined(alt, [trials[j] for _, j in gains])
+        return keep + ([several] if several is not None else [])
+
+    def best_of(self, current: Coupled, trials: list[AlternativeResult], tol: float
+                ) -> Coupled | None:
+        """The best of the trials simulated in every scenario, and of the plan with every
+        site's best improving change (by more than ``tol``) at once; None if none solves."""
+        alt = current.alternative
+        evs = self.evaluated(trials, alt)
+        scored = sorted(((ev.net_benefit_eur_per_year, k) for k, ev in enumerate(evs)
+                         if ev is not None), reverse=True)
+        pick = Coupled(trials[scored[0][1]], evs[scored[0][1]]) if scored else None
+        top = current.evaluation.net_benefit_eur_per_year
+        both = combined(alt, [trials[k] for v, k in scored if v > top + tol])
+        if both is not None:
+            ev = self.evaluated([both], alt)[0]
+            if ev is not None and (pick is None or ev.net_benefit_eur_per_year
+                                   > pick.evaluation.net_benefit_eur_per_year):
+                pick = Coupled(both, ev)
+        return pick
 
 
 def local_search(study: Study, best: Coupled, labels: Labels, log: list[Iteration],
@@ -183,23 +278,12 @@ def local_search(study: Study, best: Coupled, labels: Labels, log: list[Iteratio
     not)."""
     techs = tuple(study.sizing.technologies)
     span = threshold_range(study)
+    done = _Trials(study, screening_study(study))
     current, f = best, SEARCH_STEP
-    # a plan's YAML -> its evaluation (None: unsolved)
-    seen: dict[str, PlanEvaluation | None] = {}
-
-    def key(alt: AlternativeResult) -> str:
-        return plan_yaml(plan_of(study, alt))
-
-    def evaluated(alts: list[AlternativeResult]) -> list[PlanEvaluation | None]:
-        keys = [key(alt) for alt in alts]
-        todo = {k: alt for k, alt in zip(keys, alts, strict=True) if k not in seen}
-        done = map_runs(_trial, [(study, alt, current.alternative) for alt in todo.values()])
-        seen.update(zip(todo, done, strict=True))
-        return [seen[k] for k in keys]
-
-    seen[key(current.alternative)] = current.evaluation
+    done.seen[done.key(current.alternative)] = current.evaluation
     rounds = gains = 0
     converged = False
+    full = done.screen is None
     while rounds < SEARCH_ROUNDS:
         rounds += 1
         progress.advance()
@@ -209,19 +293,11 @@ def local_search(study: Study, best: Coupled, labels: Labels, log: list[Iteratio
         if not trials:
             converged = True
             break
+        if not full:
+            trials = done.shortlist(current, trials)
         top = current.evaluation.net_benefit_eur_per_year
         tol = max(GAIN_TOL * abs(top), GAIN_TOL_EUR)
-        evs = evaluated(trials)
-        scored = sorted(((ev.net_benefit_eur_per_year, k) for k, ev in enumerate(evs)
-                         if ev is not None), reverse=True)
-        pick = Coupled(trials[scored[0][1]], evs[scored[0][1]]) if scored else None
-        # the improving changes of several sites at once: one trial more
-        both = combined(current.alternative, [trials[k] for v, k in scored if v > top + tol])
-        if both is not None:
-            ev = evaluated([both])[0]
-            if ev is not None and (pick is None or ev.net_benefit_eur_per_year
-                                   > pick.evaluation.net_benefit_eur_per_year):
-                pick = Coupled(both, ev)
+        pick = done.best_of(current, trials, tol)
         better = pick is not None and pick.evaluation.net_benefit_eur_per_year > top + tol
         if pick is not None:
             log.append(Iteration(0.0, better, math.nan, pick.evaluation.recovered_mwh_per_year,
@@ -230,6 +306,10 @@ def local_search(study: Study, best: Coupled, labels: Labels, log: list[Iteratio
         if better:
             current, gains = pick, gains + 1
             f = min(2.0 * f, SEARCH_MAX_STEP)
+            full = done.screen is None
+            continue
+        if 0.5 * f < SEARCH_MIN_STEP and not full:
+            full = True     # the last step: every trial in every scenario, at this step
             continue
         f *= 0.5
         if f < SEARCH_MIN_STEP:
@@ -242,4 +322,5 @@ def local_search(study: Study, best: Coupled, labels: Labels, log: list[Iteratio
         fresh = _trial(study, current.alternative)
         if fresh is not None:
             current = Coupled(current.alternative, fresh)
-    return current, SearchEnd(rounds, gains, converged, f, len(seen) - 1)
+    return current, SearchEnd(rounds, gains, converged, f, len(done.seen) - 1,
+                              len(done.screened))

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from essize.sizing.economics import Economics
+from essize.sizing.economics import Economics, Outlay
 
 if TYPE_CHECKING:
     from essize.config import Technology
@@ -67,6 +67,13 @@ class SiteSolution:
                  else econ.ac_per_dc * float(self.discharged_kwh_per_year.sum()))
         return (econ.price * drawn + econ.export_price * self.exported_kwh_per_year
                 + econ.demand_charge * self.peak_reduction_kw)
+
+    def outlays(self, econ: Economics) -> list[Outlay]:
+        """The site's devices' capital with their lives (:meth:`Economics.outlays`)."""
+        return econ.outlays(self.inverter_kw, [
+            (t, float(e), float(p), float(dis)) for t, e, p, dis in zip(
+                self.techs, self.energy_kwh, self.power_kw, self.discharged_kwh_per_year,
+                strict=True)])
 
     def annualised_cost_eur(self, econ: Economics) -> float:
         """Annualised capital (replacement at calendar or cycle life) plus O&M [EUR/yr]:

@@ -13,7 +13,7 @@ from typing import Any, NamedTuple
 import cvxpy as cp
 import pandas as pd
 
-from essize.config import ALTERNATIVES, Study
+from essize.config import ALTERNATIVES, Study, study_with
 from essize.errors import MISSING, ConfigError, Problem
 from essize.profiles import (
     ProfileResult,
@@ -25,13 +25,13 @@ from essize.profiles import (
 from essize.progress import Progress, ProgressLike, as_progress
 from essize.sizing.alternative import AlternativeResult
 from essize.sizing.coupling import couple
-from essize.sizing.economics import Economics
+from essize.sizing.economics import Economics, convention_dict
 from essize.sizing.program import DEFAULT_SOLVER
 from essize.sizing.program_cache import solve_cached
 from essize.sizing.solution import ZERO_KW, ZERO_KWH, SiteSolution, no_investment
 from essize.sizing.thresholds import controller_thresholds, sizing_threshold_problems
 from essize.sizing.trials import Coupled
-from essize.sizing.verification import supply_energy, verify_coupled, verify_sizing
+from essize.sizing.verification import supply_energy, verify_coupled
 from essize.sizing.windows import SiteData, profile_windows
 from essize.workers import Pending, map_runs, submit_runs
 
@@ -130,6 +130,7 @@ class SizingResult:
         burnt = self.profiles.burnt_share_pct()
         return {"alternatives": alts, "best": self.best, "solver": self.solver,
                 "verification": self.verification, "currency": "EUR",
+                "economics": convention_dict(self.study),
                 "burnt_mwh_per_year": self.burnt_mwh_per_year, "burnt_share_pct": burnt}
 
     @property
@@ -175,9 +176,17 @@ def sizing_sites(study: Study) -> SizingSites:
 
 
 def size(study: Study, solver: str = DEFAULT_SOLVER, verify: bool = True,
-         prof: ProfileResult | None = None, progress: ProgressLike = None) -> SizingResult:
-    """Size ESS and inverters for every alternative of ``study.sizing``; verify the best
-    in the network simulation (see the module docstring).
+         prof: ProfileResult | None = None, progress: ProgressLike = None,
+         fast: bool = False) -> SizingResult:
+    """Size ESS and inverters for every alternative of ``study.sizing``; verify each
+    investing alternative in the network simulation (see the module docstring).
+
+    By default every alternative is sized with the network in the loop
+    (``sizing.network_in_loop``, :mod:`essize.sizing.coupling`). ``fast``: a screening,
+    every alternative sized in the nearest-site picture alone (``network_in_loop`` empty)
+    and verified after: seconds instead of tens of seconds, but its plans are not the
+    network's optimum (storage's least: a catchment's burnt power is not what an ESS
+    takes in the network) and not for a decision.
 
     Each alternative attributes the burnt energy to its own candidate devices (the ESS
     sites for ``ess``, the inverter sites for ``reversible``, both for ``both``), nearest
@@ -191,6 +200,8 @@ def size(study: Study, solver: str = DEFAULT_SOLVER, verify: bool = True,
     bar = as_progress(progress)
     if study.sizing is None:
         raise ConfigError([Problem("sizing", MISSING, "a sizing: block")], study=name)
+    if fast:
+        study = study_with(study, {"sizing.network_in_loop": []})
     if solver.upper() not in cp.installed_solvers():
         raise ConfigError([Problem("--solver", solver, "one of the installed solvers: "
                                    + ", ".join(cp.installed_solvers()))], study=name)
@@ -240,25 +251,18 @@ def size(study: Study, solver: str = DEFAULT_SOLVER, verify: bool = True,
         alts = {a: alts[a] for a in study.sizing.alternatives}
         alts.update({a: c.alternative for a, c in coupled.items()})
         site_data.update({a: c.site_data for a, c in coupled.items()})
-        taken = (_substitute_both(alts, econ) if "both" in alts and "both" not in coupled
-                 else None)
-        # the best earns most: in the network where simulated, else as predicted (a
-        # substituted both is worth what the plan it took is)
+        # the best earns most: in the network where simulated, else as predicted
         worth = {a: coupled[a].evaluation.net_benefit_eur_per_year if a in coupled
                  else alts[a].net_benefit_eur for a in alts}
-        if taken is not None:
-            worth["both"] = worth[taken]
         best = _best(worth)
         _verifying(bar, verify)
         verification, checked = (verify_coupled(study, alts, coupled, best, prof)
                                  if verify else (None, None))
         return SizingResult(study, alts, best, stats, verification, site_data, prof,
                             checked, coupled)
-    if "both" in alts:
-        _substitute_both(alts, econ)
     best = _best({a: alts[a].net_benefit_eur for a in alts})
     _verifying(bar, verify)
-    verification, checked = (verify_sizing(study, alts, best, sites, prof, keep=True)
+    verification, checked = (verify_coupled(study, alts, {}, best, prof)
                              if verify else (None, None))
     return SizingResult(study, alts, best, stats, verification, site_data, prof, checked)
 
@@ -348,21 +352,6 @@ class _Later:
 def _verifying(progress: Progress, verify: bool) -> None:
     if verify:
         progress.stage("verification in the network")
-
-
-def _substitute_both(alts: dict[str, AlternativeResult], econ: Economics) -> str | None:
-    """The nearest-site ``both``: it may place ESS and inverters, so a plan of either kind
-    alone is one of its plans; with its own attribution (burnt energy split among stations
-    and substations) it can come out below one of them; then that plan (with its
-    thresholds) is taken, and its name returned."""
-    taken = None
-    for other in ("ess", "reversible"):
-        if other in alts and alts[other].net_benefit_eur > alts["both"].net_benefit_eur:
-            alts["both"] = dataclasses.replace(
-                alts[other], name="both",
-                note=f"the {other} plan (better than the plan from the joint attribution)")
-            taken = other
-    return taken
 
 
 def _best(worth: dict[str, float]) -> str:

@@ -61,21 +61,28 @@ def verify_sizing(study: Study, alts: dict[str, AlternativeResult], best: str,
 def verify_coupled(study: Study, alts: dict[str, AlternativeResult],
                    coupled: dict[str, Coupled], best: str, prof: ProfileResult
                    ) -> tuple[dict[str, Any], ProfileResult | None]:
-    """The verification of the network-consistent sizing: per investing alternative, its
-    prediction beside its simulation and the iterations; at the top level the best one
-    (or, when it invests nothing, the investing one that saves most), with the run of
-    its plan kept for the report."""
-    per = {a: _verification_row(a, alts[a], c.evaluation) | {
-        "iterations": len(c.iterations), "network_in_loop": True,
-        "iteration_log": [it.to_dict() for it in c.iterations],
-        "local_search": c.search.to_dict() if c.search is not None else None}
-        for a, c in coupled.items() if alts[a].recovered_mwh_per_year > 0}
-    kept = None
-    if best not in per and alts[best].recovered_mwh_per_year > 0:
-        # the best was sized in the nearest-site picture: its plan in the network
-        kept = evaluate(study, plan_of(study, alts[best]), prof, keep=True)
-        per[best] = _verification_row(best, alts[best], kept) | {
-            "iterations": 0, "network_in_loop": False, "iteration_log": []}
+    """The verification of a sizing, per investing alternative (``alternatives``): its
+    prediction beside its simulation. An alternative sized with the network in the loop
+    (in ``coupled``) brings its simulation and its iterations; any other (the
+    nearest-site picture: ``network_in_loop`` without it, or ``essize size --fast``) is
+    simulated here. At the top level the best one (or, when it invests nothing, the
+    investing one that saves most), with the run of its plan kept for the report."""
+    per: dict[str, dict[str, Any]] = {}
+    runs: dict[str, PlanEvaluation] = {}
+    for a, alt in alts.items():
+        if alt.recovered_mwh_per_year <= 0:
+            continue
+        if a in coupled:
+            c = coupled[a]
+            per[a] = _verification_row(a, alt, c.evaluation) | {
+                "iterations": len(c.iterations), "network_in_loop": True,
+                "iteration_log": [it.to_dict() for it in c.iterations],
+                "local_search": c.search.to_dict() if c.search is not None else None}
+        else:
+            # sized in the nearest-site picture: its plan in the network
+            runs[a] = evaluate(study, plan_of(study, alt), prof, keep=True)
+            per[a] = _verification_row(a, alt, runs[a]) | {
+                "iterations": 0, "network_in_loop": False, "iteration_log": []}
     if not per:
         return {"alternative": best, "predicted_mwh_per_year": 0.0,
                 "simulated_mwh_per_year": 0.0, "difference_pct": 0.0,
@@ -84,8 +91,7 @@ def verify_coupled(study: Study, alts: dict[str, AlternativeResult],
     which = best if best in per else max(per, key=lambda a: per[a]["simulated_mwh_per_year"])
     # the run with the plan for the report (simulated once more for a coupled plan, unless
     # it is still in the profile cache)
-    ev = kept if which == best and kept is not None else evaluate(
-        study, plan_of(study, alts[which]), prof, keep=True)
+    ev = runs.get(which) or evaluate(study, plan_of(study, alts[which]), prof, keep=True)
     return {**per[which], "alternatives": per}, ev.simulated
 
 
