@@ -294,7 +294,7 @@ def test_a_search_stopped_by_its_cap_says_so(line, sized, monkeypatch) -> None:
     assert found is not start                     # its one round gained
     assert (end.rounds, end.gains, end.converged) == (1, 1, False)
     text = search.describe(end.to_dict())
-    assert "stopped at its cap of 1 round while" in text
+    assert "stopped at its budget (1 round of 1, 0 combined moves) while" in text
     assert "may lie near" in text
     assert "converged" in search.describe({**end.to_dict(), "converged": True})
 

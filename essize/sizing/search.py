@@ -12,8 +12,10 @@ over the plan's sizes and sites, every trial simulated as built
 
 A round's trials, each from the current plan with one change of relative size f:
 
-- each ESS: energy and power together x (1 + f) and x (1 - f), energy alone x (1 + f)
-  and x (1 - f), and the ESS removed;
+- each ESS: energy and power together x (1 + f) and x (1 - f), energy alone and power
+  alone x (1 + f) and x (1 - f) (a compass search in the site's (E, P) with its
+  diagonal: without the power alone, a search of combined moves on the tests' small line
+  found ESS plans 6 % better), and the ESS removed;
 - each inverter: x (1 + f), x (1 - f), removed;
 - at each candidate site without one: an ESS of f x the plan's largest ESS power (at
   least ``MIN_PROBE_KW``) with the plan's median energy-to-power ratio (none:
@@ -46,6 +48,20 @@ and f is about to fall below ``SEARCH_MIN_STEP``) simulates every trial in every
 scenario instead, and if one gains the search goes on from it. (In full rounds the
 example's supercapacitor case took 1,287 trials for ``ess``, 0.1 s of one core each.)
 
+**Combined moves.** The response of a plan with storage is rugged: on the tests' small
+line no single change gained 1 % at a plan that a search of two or three changes at once
+improved by 6 % (and on the example's supercapacitor case the issue's search gained 4 %
+in moves of less than 1 % each). So once the compass search has converged, batches of
+``COMBINED_BATCH`` combined moves (:func:`combined_moves`: two or three of its single
+changes at once, of sites or thresholds apart, each at a step drawn from
+``COMBINED_STEPS``, seeded by the study and the alternative, so the same study gives the
+same plan) are simulated (screened as above, the ``COMBINED_KEEP`` best in every
+scenario), the best taken when it earns ``COMBINED_GAIN`` more, until
+``COMBINED_PATIENCE`` batches in a row gain nothing or ``COMBINED_TRIALS`` moves are
+tried; a phase that gains is followed by the compass search again, up to
+``COMBINED_PHASES`` times. A search whose last phase still gained is reported as not
+converged.
+
 The search has converged when f falls below ``SEARCH_MIN_STEP``: at its last step (the
 least at or above ``SEARCH_MIN_STEP``) no size changed, no device removed or added and
 no threshold moved gains more than the tolerance, every trial simulated in every
@@ -63,6 +79,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import zlib
 from typing import Any
 
 import numpy as np
@@ -83,6 +100,14 @@ SEARCH_MAX_STEP = 0.5     # ... doubled after a round that gains, up to this [-]
 SEARCH_MIN_STEP = 0.06    # the search ends when the change falls below this [-]
 SEARCH_ROUNDS = 40        # rounds of trials at most: a bound on the time, not a criterion
 SCREEN_KEEP = 8           # trials of a screened round simulated in every scenario
+# the combined moves after the compass search (the module docstring)
+COMBINED_STEPS = (0.0625, 0.125, 0.25, 0.5)   # the relative changes a combined move draws
+COMBINED_BATCH = 8        # combined moves simulated together (screened: twice as many)
+COMBINED_KEEP = 3         # ... of which, screened, simulated in every scenario
+COMBINED_PATIENCE = 10    # batches in a row without a gain end the phase
+COMBINED_TRIALS = 800     # combined moves at most: a bound on the time
+COMBINED_GAIN = 1e-4      # a combined move gains when it earns this share more [-]
+COMBINED_PHASES = 2       # compass search and combined moves in turn, at most
 
 
 def neighbours(alt: AlternativeResult, labels: Labels, f: float,
@@ -117,6 +142,7 @@ def neighbours(alt: AlternativeResult, labels: Labels, f: float,
                 for k in (1.0 + f, 1.0 - f):
                     trials.append(changed(site, energy_kwh=e * k, power_kw=p * k))
                     trials.append(changed(site, energy_kwh=e * k))
+                    trials.append(changed(site, power_kw=p * k))
                 trials.append(changed(site, energy_kwh=e * 0.0, power_kw=p * 0.0))
             else:
                 trials.append(changed(site, energy_kwh=first * add_p * add_h,
@@ -128,6 +154,57 @@ def neighbours(alt: AlternativeResult, labels: Labels, f: float,
             else:
                 trials.append(changed(site, inverter_kw=add_inv))
     return trials
+
+
+def merged(alt: AlternativeResult, trials: list[AlternativeResult]) -> AlternativeResult:
+    """``alt`` with the changes of every trial at once (each trial's changed sites and
+    thresholds; a later trial's change of the same site or threshold wins)."""
+    sites = dict(alt.sites)
+    thr = list(alt.thresholds) if alt.thresholds is not None else None
+    for trial in trials:
+        sites.update({s: sol for s, sol in trial.sites.items() if sol is not alt.sites.get(s)})
+        if thr is not None and trial.thresholds is not None:
+            for k, (a, b) in enumerate(zip(alt.thresholds, trial.thresholds, strict=True)):
+                if a != b:
+                    thr[k] = b
+    if thr is not None and thr[1] > thr[0] - 1.0:   # a discharge below its charge threshold
+        thr[1] = thr[0] - 1.0
+    return dataclasses.replace(alt, sites=sites,
+                               thresholds=tuple(thr) if thr is not None else None)
+
+
+def combined_moves(alt: AlternativeResult, labels: Labels, techs: tuple[Technology, ...],
+                   span: tuple[float, float], rng: np.random.Generator, n: int
+                   ) -> list[AlternativeResult]:
+    """``n`` combined moves around ``alt``: each two or three of the compass search's
+    single changes (:func:`neighbours`, :func:`threshold_trials`) at once, of sites or
+    thresholds apart, each at a relative step drawn from ``COMBINED_STEPS``."""
+    out = []
+    for _ in range(n):
+        picks: list[AlternativeResult] = []
+        touched: set[str] = set()
+        for _ in range(int(rng.integers(2, 4))):
+            f = float(rng.choice(COMBINED_STEPS))
+            singles = neighbours(alt, labels, f, techs) + threshold_trials(
+                alt, labels, span, THRESHOLD_STEP * (span[1] - span[0]) * f / SEARCH_STEP)
+            free = [t for t in singles if not (_changes(alt, t) & touched)]
+            if not free:
+                break
+            pick = free[int(rng.integers(len(free)))]
+            touched |= _changes(alt, pick)
+            picks.append(pick)
+        if len(picks) >= 2:
+            out.append(merged(alt, picks))
+    return out
+
+
+def _changes(alt: AlternativeResult, trial: AlternativeResult) -> set[str]:
+    """What a trial changes: its sites, and "threshold k" for each threshold it moves."""
+    out = {s for s, sol in trial.sites.items() if sol is not alt.sites.get(s)}
+    if alt.thresholds is not None and trial.thresholds is not None:
+        out |= {f"threshold {k}" for k, (a, b) in enumerate(
+            zip(alt.thresholds, trial.thresholds, strict=True)) if a != b}
+    return out
 
 
 def _trial(study: Study, alt: AlternativeResult, near: AlternativeResult | None = None
@@ -180,11 +257,13 @@ class SearchEnd:
     step: float
     trials: int
     screened: int = 0
+    combined: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return {"rounds": self.rounds, "gains": self.gains, "converged": self.converged,
                 "final_step": self.step, "trials": self.trials,
-                "screened_trials": self.screened, "round_cap": SEARCH_ROUNDS}
+                "screened_trials": self.screened, "combined_moves": self.combined,
+                "round_cap": SEARCH_ROUNDS}
 
 
 def describe(end: dict[str, Any]) -> str:
@@ -192,16 +271,19 @@ def describe(end: dict[str, Any]) -> str:
     def rounds(n: int) -> str:
         return f"{n} round{'' if n == 1 else 's'}"
 
+    combined = end.get("combined_moves", 0)
     if end["converged"]:
         return (f"the local search converged in {rounds(end['rounds'])} ({end['gains']} "
                 f"improved the plan): at its last step, "
                 f"{200 * end['final_step']:.3g} % of a size, no size changed, no device "
                 f"removed or added and no threshold moved gains more than "
                 f"{100 * GAIN_TOL:.3g} % (and {GAIN_TOL_EUR:,.0f} EUR/yr), every trial "
-                f"simulated in every load scenario")
-    return (f"the local search stopped at its cap of {rounds(end['round_cap'])} while still "
-            f"finding gains (step {100 * end['final_step']:.0f} %): a better plan may lie "
-            f"near this one")
+                f"simulated in every load scenario, and the last {COMBINED_PATIENCE} "
+                f"batches of combined moves (two or three changes at once; {combined:,} "
+                f"in all) gained nothing")
+    return (f"the local search stopped at its budget ({rounds(end['rounds'])} of "
+            f"{end['round_cap']}, {combined:,} combined moves) while still finding gains: "
+            f"a better plan may lie near this one")
 
 
 @dataclasses.dataclass
@@ -212,6 +294,13 @@ class _Trials:
     study: Study
     screen: Study | None
     seen: dict[str, PlanEvaluation | None] = dataclasses.field(default_factory=dict)
+
+    @property
+    def days_ratio(self) -> float:
+        """The year's service days over the screened scenario's [-]."""
+        days = [sc.days_per_year for sc in self.study.scenario_list]
+        return sum(days) / max(days)
+
     screened: dict[str, PlanEvaluation | None] = dataclasses.field(default_factory=dict)
 
     def key(self, alt: AlternativeResult) -> str:
@@ -228,40 +317,44 @@ class _Trials:
         store.update(zip(todo, done, strict=True))
         return [store[k] for k in keys]
 
-    def shortlist(self, current: Coupled, trials: list[AlternativeResult]
-                  ) -> list[AlternativeResult]:
-        """The trials whose screened gain is largest (and positive), ``SCREEN_KEEP`` at
-        most, and the plan with every site's best of those changes at once (the module
+    def shortlist(self, current: Coupled, trials: list[AlternativeResult],
+                  keep: int = SCREEN_KEEP) -> list[AlternativeResult]:
+        """The trials whose screened gain is largest (and positive), ``keep`` at most, and
+        the plan with every site's best of those changes at once (the module
         docstring)."""
         alt = current.alternative
         here = self.evaluated([alt], alt, screening=True)[0]
         evs = self.evaluated(trials, alt, screening=True)
-        full_saving = current.evaluation.annual_saving_eur_per_year
-        if here is None or here.annual_saving_eur_per_year <= 0 or full_saving <= 0:
+        if here is None:
             return trials
+        full_saving = current.evaluation.annual_saving_eur_per_year
         # the screening's saving scaled to the year's at the plan (the costs are the
-        # year's already): gain ~ k dS - dC
-        k = full_saving / here.annual_saving_eur_per_year
+        # year's already): gain ~ k dS - dC; at a plan that saves nothing (no device), the
+        # year's days over the screened scenario's
+        k = (full_saving / here.annual_saving_eur_per_year
+             if here.annual_saving_eur_per_year > 0 and full_saving > 0 else self.days_ratio)
         gains = sorted(((k * (ev.annual_saving_eur_per_year - here.annual_saving_eur_per_year)
                          - (ev.annualised_cost_eur_per_year
                             - here.annualised_cost_eur_per_year), j)
                         for j, ev in enumerate(evs) if ev is not None), reverse=True)
         gains = [(g, j) for g, j in gains if g > 0]
-        keep = [trials[j] for _, j in gains[:SCREEN_KEEP]]
+        kept = [trials[j] for _, j in gains[:keep]]
         several = combined(alt, [trials[j] for _, j in gains])
-        return keep + ([several] if several is not None else [])
+        return kept + ([several] if several is not None else [])
 
     def best_of(self, current: Coupled, trials: list[AlternativeResult], tol: float
                 ) -> Coupled | None:
         """The best of the trials simulated in every scenario, and of the plan with every
-        site's best improving change (by more than ``tol``) at once; None if none solves."""
+        site's best improving change at once; None if none solves."""
         alt = current.alternative
         evs = self.evaluated(trials, alt)
         scored = sorted(((ev.net_benefit_eur_per_year, k) for k, ev in enumerate(evs)
                          if ev is not None), reverse=True)
         pick = Coupled(trials[scored[0][1]], evs[scored[0][1]]) if scored else None
         top = current.evaluation.net_benefit_eur_per_year
-        both = combined(alt, [trials[k] for v, k in scored if v > top + tol])
+        # every improving change, even one below the tolerance: on a rugged response small
+        # gains at several sites add up (on the tests' small line two of 0.1 % made 0.8 %)
+        both = combined(alt, [trials[k] for v, k in scored if v > top])
         if both is not None:
             ev = self.evaluated([both], alt)[0]
             if ev is not None and (pick is None or ev.net_benefit_eur_per_year
@@ -272,19 +365,54 @@ class _Trials:
 
 def local_search(study: Study, best: Coupled, labels: Labels, log: list[Iteration],
                  progress: Progress = NO_PROGRESS) -> tuple[Coupled, SearchEnd]:
-    """The plan of ``best`` polished by the pattern search of the module docstring: the
-    best plan found (``best`` itself if no trial beats it) and how the search ended. Each
-    round is logged with rho = 0 and no prediction (the round's best plan, accepted or
-    not)."""
+    """The plan of ``best`` polished by the search of the module docstring: the compass
+    search, then combined moves, in turn while the combined moves gain (at most
+    ``COMBINED_PHASES`` times); the best plan found (``best`` itself if no trial beats it)
+    and how the search ended. Each round of the compass search and each batch of
+    combined moves that gains is logged with rho = 0 and no prediction."""
     techs = tuple(study.sizing.technologies)
     span = threshold_range(study)
     done = _Trials(study, screening_study(study))
+    done.seen[done.key(best.alternative)] = best.evaluation
+    # the combined moves' draws: the same for the same study and alternative
+    rng = np.random.default_rng(zlib.crc32(repr((study.name, sorted(labels))).encode()))
+    current = best
+    rounds = gains = moves = 0
+    converged = False
+    f = SEARCH_STEP
+    for _ in range(COMBINED_PHASES):
+        current, end = _compass(done, current, labels, techs, span, log, progress,
+                                SEARCH_ROUNDS - rounds)
+        rounds, gains, f = rounds + end.rounds, gains + end.gains, end.step
+        converged = end.converged
+        if not converged:
+            break
+        moved, tried = _combined_phase(done, current, labels, techs, span, rng, log)
+        moves += tried
+        if moved is current:
+            break
+        current, gains, converged = moved, gains + 1, False
+    if current is not best and not current.evaluation.plan.ess:
+        # the plan found, simulated afresh: its trial shared steps with the plan before
+        # it (equal to the solver's tolerance; a plan with storage shares none), its
+        # evaluation must not depend on that
+        fresh = _trial(study, current.alternative)
+        if fresh is not None:
+            current = Coupled(current.alternative, fresh)
+    return current, SearchEnd(rounds, gains, converged, f, len(done.seen) - 1,
+                              len(done.screened), moves)
+
+
+def _compass(done: _Trials, best: Coupled, labels: Labels, techs: tuple[Technology, ...],
+             span: tuple[float, float], log: list[Iteration], progress: Progress,
+             max_rounds: int) -> tuple[Coupled, SearchEnd]:
+    """The compass search from ``best`` (the module docstring), at most ``max_rounds``
+    rounds: its plan and how it ended (trials not counted here)."""
     current, f = best, SEARCH_STEP
-    done.seen[done.key(current.alternative)] = current.evaluation
     rounds = gains = 0
     converged = False
     full = done.screen is None
-    while rounds < SEARCH_ROUNDS:
+    while rounds < max_rounds:
         rounds += 1
         progress.advance()
         trials = neighbours(current.alternative, labels, f, techs)
@@ -315,12 +443,34 @@ def local_search(study: Study, best: Coupled, labels: Labels, log: list[Iteratio
         if f < SEARCH_MIN_STEP:
             converged = True
             break
-    if current is not best and not current.evaluation.plan.ess:
-        # the plan found, simulated afresh: its trial shared steps with the plan before
-        # it (equal to the solver's tolerance; a plan with storage shares none), its
-        # evaluation must not depend on that
-        fresh = _trial(study, current.alternative)
-        if fresh is not None:
-            current = Coupled(current.alternative, fresh)
-    return current, SearchEnd(rounds, gains, converged, f, len(done.seen) - 1,
-                              len(done.screened))
+    return current, SearchEnd(rounds, gains, converged, f, 0)
+
+
+def _combined_phase(done: _Trials, best: Coupled, labels: Labels,
+                    techs: tuple[Technology, ...], span: tuple[float, float],
+                    rng: np.random.Generator, log: list[Iteration]) -> tuple[Coupled, int]:
+    """Batches of combined moves from ``best`` (:func:`combined_moves`, the module
+    docstring), the best of a batch taken when it earns ``COMBINED_GAIN`` more (at least
+    1 EUR/yr), until ``COMBINED_PATIENCE`` batches in a row gain nothing or
+    ``COMBINED_TRIALS`` moves are tried: the plan and the moves tried."""
+    current, tried, misses = best, 0, 0
+    while tried < COMBINED_TRIALS and misses < COMBINED_PATIENCE:
+        n = COMBINED_BATCH * (1 if done.screen is None else 2)
+        trials = combined_moves(current.alternative, labels, techs, span, rng, n)
+        if not trials:
+            break
+        tried += len(trials)
+        if done.screen is not None:
+            trials = done.shortlist(current, trials, COMBINED_KEEP)
+        evs = done.evaluated(trials, current.alternative)
+        scored = [(ev.net_benefit_eur_per_year, k) for k, ev in enumerate(evs)
+                  if ev is not None]
+        top = current.evaluation.net_benefit_eur_per_year
+        value, k = max(scored, default=(-math.inf, -1))
+        if value > top + max(COMBINED_GAIN * abs(top), 1.0):
+            current, misses = Coupled(trials[k], evs[k]), 0
+            log.append(Iteration(0.0, True, math.nan, evs[k].recovered_mwh_per_year,
+                                 math.nan, value, kind="search"))
+        else:
+            misses += 1
+    return current, tried
