@@ -49,6 +49,9 @@ def line():
     d["sizing"]["inverter_sites"] = ["S1", "S2"]
     d["sizing"]["inverter"] = {"cost_eur_per_kw": 30.0}   # so that inverters pay here
     d["sizing"]["alternatives"] = ["none", "ess", "reversible", "both"]
+    # the nominal net benefit alone, which the local optimality tests here perturb (the
+    # controllers' tolerance band: tests/test_band.py)
+    d["sizing"]["threshold_tolerance_v"] = 0.0
     return validate_study(d)
 
 

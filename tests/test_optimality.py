@@ -34,6 +34,9 @@ def line():
     d["sizing"]["inverter_sites"] = ["S1", "S2"]
     d["sizing"]["inverter"] = {"cost_eur_per_kw": 30.0}
     d["sizing"]["alternatives"] = ["none", "ess", "reversible", "both"]
+    # the nominal net benefit, which this search compares (the tolerance band's worst
+    # case: tests/test_band.py)
+    d["sizing"]["threshold_tolerance_v"] = 0.0
     return validate_study(d)
 
 

@@ -81,6 +81,11 @@ class Sizing(StrictModel):
         None, description="verification: ESS discharge threshold [V]")
     inverter_on_voltage_v: Positive | None = Field(
         None, description="verification: inverter threshold [V]")
+    threshold_tolerance_v: NonNegative | None = Field(
+        None, description="the controllers' voltage measurement error [V]: the sizing "
+        "chooses thresholds whose worst net benefit with every threshold offset by up to "
+        "this is highest (default: 1 % of supply.nominal_voltage_v, data/README.md; 0: "
+        "the nominal net benefit alone)")
     network_in_loop: list[Literal["ess", "reversible", "both"]] = Field(
         default_factory=lambda: ["ess", "reversible", "both"],
         description="alternatives sized with the network simulation in the loop "

@@ -139,6 +139,19 @@ def _verification_words(sizing: SizingResult, recommended: bool) -> list[str]:
                        "(the detail tables below) before committing to it.")
     else:
         out.append(text + ".")
+    band = v.get("threshold_band")
+    if band and band["tolerance_v"] > 0:
+        worst = band["worst_net_benefit_eur_per_year"]
+        edges = [band["minus_edge_net_benefit_eur_per_year"],
+                 band["plus_edge_net_benefit_eur_per_year"]]
+        where = (f"{_n(edges[0], 'x_eur')} and {_n(edges[1], 'x_eur')} EUR/yr"
+                 if None not in edges else "a figure the network could not solve at an edge")
+        out.append(f"With its controllers' voltage readings off by "
+                   f"{_n(band['tolerance_v'], 'v_v')} V (every threshold "
+                   f"{_n(band['tolerance_v'], 'v_v')} V lower, or higher) it earns {where}"
+                   + (f"; the thresholds were chosen for the best of that worst case, "
+                      f"{_n(worst, 'x_eur')} EUR/yr." if worst is not None
+                      and v.get("network_in_loop") else "."))
     return out
 
 

@@ -74,6 +74,10 @@ Optimization", 2nd ed., Springer 2006, ch. 4 and 18):
    and with storage its path depends on how the probes fall; the search makes the
    plan one that no such change improves, whatever the path. The last sizing then
    steps once more from the polished plan, at a small radius.
+   Then its thresholds are moved, sizes held, to raise the worst of its net benefit
+   as set and with every threshold offset by the controllers' measurement error
+   (:mod:`essize.sizing.band`), and the chosen plan's figures at the band's edges are
+   reported.
 7. **Prediction.** The chosen plan (the best simulated) is valued in the linearisation
    around it as built: a probe with each of its devices ``PREDICT_RHO`` x its own size
    larger and no device elsewhere, against the network with its own ESS sites bonded,
@@ -104,6 +108,7 @@ from essize.plans import PlanEvaluation, bonded_study, evaluate, plan_of
 from essize.profiles import ProfileResult, profile_cached
 from essize.progress import NO_PROGRESS, Progress, ProgressLike, as_progress
 from essize.sizing.alternative import AlternativeResult
+from essize.sizing.band import band_of, robust_thresholds
 from essize.sizing.economics import Economics
 from essize.sizing.joint import MeterWindow, solve_joint
 from essize.sizing.probe import (
@@ -219,6 +224,8 @@ def couple(study: Study, name: str, start: AlternativeResult, labels: Labels,
     moved = _move_thresholds(study, best, labels, base, log)
     bar.stage(f"{name}: local search around the plan, rounds", total=SEARCH_ROUNDS)
     moved, search = local_search(study, moved, labels, log, bar)
+    bar.stage(f"{name}: thresholds across the controllers' tolerance")
+    moved, _ = robust_thresholds(study, moved, labels, log)
     if moved is not best:
         bar.stage(f"{name}: sizing at the thresholds and sizes found, iterations",
                   total=THRESHOLD_ITERATIONS)
@@ -233,6 +240,10 @@ def couple(study: Study, name: str, start: AlternativeResult, labels: Labels,
                   else _latest(candidates, best))
     chosen.iterations = log
     chosen.search = search
+    if any(s.inverter_kw > 0 or s.energy_kwh.sum() > 0
+           for s in chosen.alternative.sites.values()):
+        chosen.band = band_of(study, chosen.alternative,
+                              chosen.evaluation.net_benefit_eur_per_year)
     return chosen
 
 

@@ -19,6 +19,29 @@ if TYPE_CHECKING:
     from essize.sizing.alternative import AlternativeResult
 
 THRESHOLD_STEP = 0.1       # a threshold's move, of the span from U_0 to U_max [-]
+# the controllers' voltage measurement error by default, of the nominal voltage [-]
+# (data/README.md: twice the class-0.5 voltage transducers of EN 50463's energy meters)
+TOLERANCE_SHARE = 0.01
+
+
+def threshold_tolerance(study: Study) -> float:
+    """The controllers' voltage measurement error [V]: ``sizing.threshold_tolerance_v``,
+    or ``TOLERANCE_SHARE`` of the nominal voltage (7.5 V at 750 V)."""
+    given = study.sizing.threshold_tolerance_v if study.sizing is not None else None
+    if given is not None:
+        return float(given)
+    return TOLERANCE_SHARE * float(study.supply.nominal_voltage_v)
+
+
+def offset_thresholds(thresholds: tuple[float, float, float], offset_v: float,
+                      span: tuple[float, float]) -> tuple[float, float, float]:
+    """The thresholds (ESS charge, ESS discharge, inverter on) [V] as a controller whose
+    measurement reads ``offset_v`` high acts on them: each lower by ``offset_v`` (it acts
+    when the true voltage is that much below its setting), held below U_max (above it a
+    setting does nothing more than at U_max) and the discharge 1 V below the charge."""
+    top = span[1]
+    charge, discharge, on_v = (min(t - offset_v, top) for t in thresholds)
+    return charge, min(discharge, charge - 1.0), on_v
 
 
 def controller_thresholds(study: Study) -> tuple[float, float, float]:

@@ -23,6 +23,7 @@ if TYPE_CHECKING:
     import pandas as pd
 
     from essize.profiles import ProfileResult
+    from essize.sizing.band import Band
     from essize.sizing.search import SearchEnd
     from essize.sizing.windows import SiteData
 
@@ -57,13 +58,15 @@ class Iteration:
 class Coupled:
     """An alternative sized with the network in the loop: its plan (with the program's
     prediction) beside the plan's simulation, the steps that led there, the site data of
-    its last linearisation and how its local search ended."""
+    its last linearisation, how its local search ended and its net benefit across the
+    controllers' tolerance (:mod:`essize.sizing.band`)."""
 
     alternative: AlternativeResult
     evaluation: PlanEvaluation
     iterations: list[Iteration] = field(default_factory=list)
     site_data: dict[str, SiteData] = field(default_factory=dict)
     search: SearchEnd | None = None
+    band: Band | None = None      # the net benefit across the controllers' tolerance
 
     @property
     def agreement_pct(self) -> float:

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any
 from essize.config import Study
 from essize.plans import PlanEvaluation, evaluate, plan_of
 from essize.profiles import ProfileResult
+from essize.sizing.band import band_of
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -74,15 +75,19 @@ def verify_coupled(study: Study, alts: dict[str, AlternativeResult],
             continue
         if a in coupled:
             c = coupled[a]
+            band = c.band or band_of(study, alt, c.evaluation.net_benefit_eur_per_year)
             per[a] = _verification_row(a, alt, c.evaluation) | {
                 "iterations": len(c.iterations), "network_in_loop": True,
                 "iteration_log": [it.to_dict() for it in c.iterations],
-                "local_search": c.search.to_dict() if c.search is not None else None}
+                "local_search": c.search.to_dict() if c.search is not None else None,
+                "threshold_band": band.to_dict()}
         else:
             # sized in the nearest-site picture: its plan in the network
             runs[a] = evaluate(study, plan_of(study, alt), prof, keep=True)
+            band = band_of(study, alt, runs[a].net_benefit_eur_per_year)
             per[a] = _verification_row(a, alt, runs[a]) | {
-                "iterations": 0, "network_in_loop": False, "iteration_log": []}
+                "iterations": 0, "network_in_loop": False, "iteration_log": [],
+                "threshold_band": band.to_dict()}
     if not per:
         return {"alternative": best, "predicted_mwh_per_year": 0.0,
                 "simulated_mwh_per_year": 0.0, "difference_pct": 0.0,
