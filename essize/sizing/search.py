@@ -12,10 +12,9 @@ over the plan's sizes and sites, every trial simulated as built
 
 A round's trials, each from the current plan with one change of relative size f:
 
-- each ESS: energy and power together x (1 + f) and x (1 - f), energy alone and power
-  alone x (1 + f) and x (1 - f) (a compass search in the site's (E, P) with its
-  diagonal: without the power alone, a search of combined moves on the tests' small line
-  found ESS plans 6 % better), and the ESS removed;
+- each ESS: energy and power together x (1 + f) and x (1 - f), energy alone x (1 + f)
+  and x (1 - f), and the ESS removed (the combined moves below also change the power
+  alone);
 - each inverter: x (1 + f), x (1 - f), removed;
 - at each candidate site without one: an ESS of f x the plan's largest ESS power (at
   least ``MIN_PROBE_KW``) with the plan's median energy-to-power ratio (none:
@@ -111,11 +110,13 @@ COMBINED_PHASES = 2       # compass search and combined moves in turn, at most
 
 
 def neighbours(alt: AlternativeResult, labels: Labels, f: float,
-               techs: tuple[Technology, ...]) -> list[AlternativeResult]:
+               techs: tuple[Technology, ...], power_alone: bool = False
+               ) -> list[AlternativeResult]:
     """The trial plans of a round around ``alt`` (an
     :class:`essize.sizing.AlternativeResult`) with relative change ``f`` (the module
     docstring), each an alternative with one site's solution changed (its prediction
-    stale: only its capacities are meant)."""
+    stale: only its capacities are meant). ``power_alone``: an ESS's power alone changed
+    too (the combined moves' changes)."""
     sites = alt.sites
     ess_p = [float(s.power_kw.sum()) for s in sites.values() if s.energy_kwh.sum() > 0]
     ratios = [float(s.energy_kwh.sum() / s.power_kw.sum()) for s in sites.values()
@@ -142,7 +143,8 @@ def neighbours(alt: AlternativeResult, labels: Labels, f: float,
                 for k in (1.0 + f, 1.0 - f):
                     trials.append(changed(site, energy_kwh=e * k, power_kw=p * k))
                     trials.append(changed(site, energy_kwh=e * k))
-                    trials.append(changed(site, power_kw=p * k))
+                    if power_alone:
+                        trials.append(changed(site, power_kw=p * k))
                 trials.append(changed(site, energy_kwh=e * 0.0, power_kw=p * 0.0))
             else:
                 trials.append(changed(site, energy_kwh=first * add_p * add_h,
@@ -185,7 +187,7 @@ def combined_moves(alt: AlternativeResult, labels: Labels, techs: tuple[Technolo
         touched: set[str] = set()
         for _ in range(int(rng.integers(2, 4))):
             f = float(rng.choice(COMBINED_STEPS))
-            singles = neighbours(alt, labels, f, techs) + threshold_trials(
+            singles = neighbours(alt, labels, f, techs, power_alone=True) + threshold_trials(
                 alt, labels, span, THRESHOLD_STEP * (span[1] - span[0]) * f / SEARCH_STEP)
             free = [t for t in singles if not (_changes(alt, t) & touched)]
             if not free:
