@@ -34,7 +34,7 @@ from essize.sizing.thresholds import (
     threshold_tolerance,
     threshold_trials,
 )
-from essize.sizing.trials import GAIN_TOL_EUR, Coupled, Iteration
+from essize.sizing.trials import GAIN_TOL_EUR, Coupled, Iteration, TrialMemo
 from essize.workers import map_runs
 
 if TYPE_CHECKING:
@@ -97,38 +97,59 @@ def _nominal(study: Study, alt: AlternativeResult) -> PlanEvaluation | None:
         return None
 
 
-def band_of(study: Study, alt: AlternativeResult, nominal: float) -> Band:
-    """The band of ``alt`` (whose net benefit at its thresholds as set is ``nominal``)."""
+def _edges(study: Study, alts: list[AlternativeResult], offsets: tuple[float, ...],
+           memo: TrialMemo | None) -> list[float | None]:
+    """The net benefit of every plan at every offset (plan by plan), those not in
+    ``memo`` simulated together on the local cores."""
+    memo = memo if memo is not None else TrialMemo()
+    keys = [(memo.key(study, alt), off) for alt in alts for off in offsets]
+    jobs = {k: (study, alt, off) for k, (alt, off) in zip(
+        keys, [(alt, off) for alt in alts for off in offsets], strict=True)
+        if k not in memo.edges}
+    memo.edges.update(zip(jobs, map_runs(_edge, list(jobs.values())), strict=True))
+    return [memo.edges[k] for k in keys]
+
+
+def band_of(study: Study, alt: AlternativeResult, nominal: float,
+            memo: TrialMemo | None = None) -> Band:
+    """The band of ``alt`` (whose net benefit at its thresholds as set is ``nominal``);
+    ``memo``: the plans simulated already (:class:`essize.sizing.trials.TrialMemo`)."""
     tol = threshold_tolerance(study)
     if tol <= 0:
         return Band(0.0, nominal, nominal, nominal)
-    minus, plus = map_runs(_edge, [(study, alt, -tol), (study, alt, tol)])
+    minus, plus = _edges(study, [alt], (-tol, tol), memo)
     return Band(tol, nominal, minus, plus)
 
 
-def robust_thresholds(study: Study, best: Coupled, labels: Labels, log: list[Iteration]
-                      ) -> tuple[Coupled, Band | None]:
+def robust_thresholds(study: Study, best: Coupled, labels: Labels, log: list[Iteration],
+                      memo: TrialMemo | None = None) -> tuple[Coupled, Band | None]:
     """``best`` with its thresholds moved (its sizes held) while the worst case over the
     band (the module docstring) rises by more than ``GAIN_TOL_EUR``: a compass search of
     each threshold up and down, from a step of the tolerance, halving to
     ``BAND_MIN_STEP`` of it (each trial simulated three times: as set and at the band's
-    edges; logged as kind "threshold", rho 0). The plan and its band; ``best`` itself and
-    None when the tolerance is 0 or the plan has no device."""
+    edges; logged as kind "threshold", rho 0; ``memo``: the plans simulated already, not
+    simulated again). The plan and its band; ``best`` itself and None when the tolerance
+    is 0 or the plan has no device."""
     tol = threshold_tolerance(study)
     alt = best.alternative
     if tol <= 0 or not any(s.inverter_kw > 0 or s.energy_kwh.sum() > 0
                            for s in alt.sites.values()):
         return best, None
     span = threshold_range(study)
+    memo = memo if memo is not None else TrialMemo()
     current = best
-    band = band_of(study, alt, best.evaluation.net_benefit_eur_per_year)
+    band = band_of(study, alt, best.evaluation.net_benefit_eur_per_year, memo)
     step = tol
     for _ in range(BAND_ROUNDS):
         trials = threshold_trials(current.alternative, labels, span, step)
         if not trials:
             break
-        evs = map_runs(_nominal, [(study, t) for t in trials])
-        edges = map_runs(_edge, [(study, t, s * tol) for t in trials for s in (-1.0, 1.0)])
+        keys = [memo.key(study, t) for t in trials]
+        todo = {k: t for k, t in zip(keys, trials, strict=True) if k not in memo.seen}
+        memo.seen.update(zip(todo, map_runs(_nominal, [(study, t) for t in todo.values()]),
+                             strict=True))
+        evs = [memo.seen[k] for k in keys]
+        edges = _edges(study, trials, (-tol, tol), memo)
         bands = [Band(tol, ev.net_benefit_eur_per_year, edges[2 * k], edges[2 * k + 1])
                  if ev is not None else None for k, ev in enumerate(evs)]
         scored = [(b.worst, k) for k, b in enumerate(bands) if b is not None]

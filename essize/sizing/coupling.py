@@ -135,6 +135,7 @@ from essize.sizing.trials import (
     GAIN_TOL_EUR,
     Coupled,
     Iteration,
+    TrialMemo,
     evaluate_or_none,
 )
 from essize.sizing.windows import SiteData
@@ -182,7 +183,7 @@ def _bounds(sol: SiteSolution | None, n_techs: int, ess: bool, inv: bool, step_k
 def couple(study: Study, name: str, start: AlternativeResult, labels: Labels,
            base: ProfileResult, econ: Economics, solver: str, stats: dict[str, Any],
            start_evaluation: PlanEvaluation | None = None,
-           progress: ProgressLike = None) -> Coupled:
+           progress: ProgressLike = None, memo: TrialMemo | None = None) -> Coupled:
     """Size one alternative with the network in the loop (the module docstring), from
     ``start`` (an :class:`essize.sizing.AlternativeResult`: the nearest-site optimum, or
     another alternative's network-consistent plan). ``labels``: every candidate site of
@@ -195,7 +196,8 @@ def couple(study: Study, name: str, start: AlternativeResult, labels: Labels,
     says the plan earns more; the plan is polished by the local search
     (:func:`essize.sizing.search.local_search`), and its sizes are sized again from
     there. ``progress`` (:mod:`essize.progress`): a stage per loop, advanced as each iteration
-    starts (the one running is shown)."""
+    starts (the one running is shown). ``memo``: the plans the study's other alternatives'
+    searches simulated (:class:`essize.sizing.trials.TrialMemo`)."""
     thresholds = start.thresholds or controller_thresholds(study)
     start = AlternativeResult(name, {s: sol for s, sol in start.sites.items()
                                      if s in labels}, econ, thresholds=thresholds)
@@ -223,9 +225,9 @@ def couple(study: Study, name: str, start: AlternativeResult, labels: Labels,
     bar.stage(f"{name}: controller thresholds")
     moved = _move_thresholds(study, best, labels, base, log)
     bar.stage(f"{name}: local search around the plan, rounds", total=SEARCH_ROUNDS)
-    moved, search = local_search(study, moved, labels, log, bar)
+    moved, search = local_search(study, moved, labels, log, bar, memo)
     bar.stage(f"{name}: thresholds across the controllers' tolerance")
-    moved, _ = robust_thresholds(study, moved, labels, log)
+    moved, _ = robust_thresholds(study, moved, labels, log, memo)
     if moved is not best:
         bar.stage(f"{name}: sizing at the thresholds and sizes found, iterations",
                   total=THRESHOLD_ITERATIONS)
@@ -243,7 +245,7 @@ def couple(study: Study, name: str, start: AlternativeResult, labels: Labels,
     if any(s.inverter_kw > 0 or s.energy_kwh.sum() > 0
            for s in chosen.alternative.sites.values()):
         chosen.band = band_of(study, chosen.alternative,
-                              chosen.evaluation.net_benefit_eur_per_year)
+                              chosen.evaluation.net_benefit_eur_per_year, memo)
     return chosen
 
 

@@ -84,14 +84,21 @@ from typing import Any
 import numpy as np
 
 from essize.config import Study, Technology, study_with
-from essize.plans import PlanEvaluation, plan_of
+from essize.plans import PlanEvaluation
 from essize.profiles import candidate_sites
 from essize.progress import NO_PROGRESS, Progress
 from essize.sizing.alternative import AlternativeResult
 from essize.sizing.probe import MIN_PROBE_KW, PROBE_SECONDS, Labels
 from essize.sizing.solution import no_investment
 from essize.sizing.thresholds import THRESHOLD_STEP, threshold_range, threshold_trials
-from essize.sizing.trials import GAIN_TOL, GAIN_TOL_EUR, Coupled, Iteration, evaluate_or_none
+from essize.sizing.trials import (
+    GAIN_TOL,
+    GAIN_TOL_EUR,
+    Coupled,
+    Iteration,
+    TrialMemo,
+    evaluate_or_none,
+)
 from essize.workers import map_runs
 
 SEARCH_STEP = 0.25        # the first relative change of a size [-]
@@ -290,12 +297,22 @@ def describe(end: dict[str, Any]) -> str:
 
 @dataclasses.dataclass
 class _Trials:
-    """The plans a search has simulated, by key: in every scenario (``seen``) and in the
-    screening study alone (``screened``; None: unsolved), each simulated once."""
+    """The plans a search simulates (each once, kept in ``memo``), and how many it
+    simulated itself (``simulated``, ``simulated_screened``)."""
 
     study: Study
     screen: Study | None
-    seen: dict[str, PlanEvaluation | None] = dataclasses.field(default_factory=dict)
+    memo: TrialMemo = dataclasses.field(default_factory=TrialMemo)
+    simulated: int = 0
+    simulated_screened: int = 0
+
+    @property
+    def seen(self) -> dict[str, PlanEvaluation | None]:
+        return self.memo.seen
+
+    @property
+    def screened(self) -> dict[str, PlanEvaluation | None]:
+        return self.memo.screened
 
     @property
     def days_ratio(self) -> float:
@@ -303,10 +320,8 @@ class _Trials:
         days = [sc.days_per_year for sc in self.study.scenario_list]
         return sum(days) / max(days)
 
-    screened: dict[str, PlanEvaluation | None] = dataclasses.field(default_factory=dict)
-
     def key(self, alt: AlternativeResult) -> str:
-        return plan_of(self.study, alt).model_dump_json(exclude_none=True)
+        return self.memo.key(self.study, alt)
 
     def evaluated(self, alts: list[AlternativeResult], near: AlternativeResult,
                   screening: bool = False) -> list[PlanEvaluation | None]:
@@ -317,6 +332,10 @@ class _Trials:
         todo = {k: alt for k, alt in zip(keys, alts, strict=True) if k not in store}
         done = map_runs(_trial, [(on, alt, near) for alt in todo.values()])
         store.update(zip(todo, done, strict=True))
+        if screening:
+            self.simulated_screened += len(todo)
+        else:
+            self.simulated += len(todo)
         return [store[k] for k in keys]
 
     def shortlist(self, current: Coupled, trials: list[AlternativeResult],
@@ -366,15 +385,17 @@ class _Trials:
 
 
 def local_search(study: Study, best: Coupled, labels: Labels, log: list[Iteration],
-                 progress: Progress = NO_PROGRESS) -> tuple[Coupled, SearchEnd]:
+                 progress: Progress = NO_PROGRESS, memo: TrialMemo | None = None
+                 ) -> tuple[Coupled, SearchEnd]:
     """The plan of ``best`` polished by the search of the module docstring: the compass
     search, then combined moves, in turn while the combined moves gain (at most
     ``COMBINED_PHASES`` times); the best plan found (``best`` itself if no trial beats it)
     and how the search ended. Each round of the compass search and each batch of
-    combined moves that gains is logged with rho = 0 and no prediction."""
+    combined moves that gains is logged with rho = 0 and no prediction. ``memo``: the plans
+    simulated already for this study (:class:`TrialMemo`), not simulated again."""
     techs = tuple(study.sizing.technologies)
     span = threshold_range(study)
-    done = _Trials(study, screening_study(study))
+    done = _Trials(study, screening_study(study), memo if memo is not None else TrialMemo())
     done.seen[done.key(best.alternative)] = best.evaluation
     # the combined moves' draws: the same for the same study and alternative
     rng = np.random.default_rng(zlib.crc32(repr((study.name, sorted(labels))).encode()))
@@ -401,8 +422,8 @@ def local_search(study: Study, best: Coupled, labels: Labels, log: list[Iteratio
         fresh = _trial(study, current.alternative)
         if fresh is not None:
             current = Coupled(current.alternative, fresh)
-    return current, SearchEnd(rounds, gains, converged, f, len(done.seen) - 1,
-                              len(done.screened), moves)
+    return current, SearchEnd(rounds, gains, converged, f, done.simulated,
+                              done.simulated_screened, moves)
 
 
 def _compass(done: _Trials, best: Coupled, labels: Labels, techs: tuple[Technology, ...],

@@ -30,7 +30,7 @@ from essize.sizing.program import DEFAULT_SOLVER
 from essize.sizing.program_cache import solve_cached
 from essize.sizing.solution import ZERO_KW, ZERO_KWH, SiteSolution, no_investment
 from essize.sizing.thresholds import controller_thresholds, sizing_threshold_problems
-from essize.sizing.trials import Coupled
+from essize.sizing.trials import Coupled, TrialMemo
 from essize.sizing.verification import supply_energy, verify_coupled
 from essize.sizing.windows import SiteData, profile_windows
 from essize.workers import Pending, map_runs, submit_runs
@@ -375,10 +375,11 @@ def _couple_all(study: Study, alts: dict[str, AlternativeResult], in_loop: list[
                 for s in dict.fromkeys(own)}
 
     out: dict[str, Coupled] = {}
+    memo = TrialMemo()          # the plans simulated, shared by the alternatives' searches
     for alt, ess, inv in (("ess", True, False), ("reversible", False, True)):
         if alt in in_loop:
             out[alt] = couple(study, alt, alts[alt], labels(ess, inv), prof, econ, solver,
-                              stats, progress=progress)
+                              stats, progress=progress, memo=memo)
     if "both" in in_loop:
         done = [out[a] for a in ("ess", "reversible") if a in out]
         start = max(done, key=lambda c: c.evaluation.net_benefit_eur_per_year) if done \
@@ -386,7 +387,7 @@ def _couple_all(study: Study, alts: dict[str, AlternativeResult], in_loop: list[
         out["both"] = couple(study, "both", start.alternative if start else alts["both"],
                              labels(True, True), prof, econ, solver, stats,
                              start_evaluation=start.evaluation if start else None,
-                             progress=progress)
+                             progress=progress, memo=memo)
     return out
 
 

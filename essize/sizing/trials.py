@@ -94,3 +94,21 @@ def evaluate_or_none(study: Study, alt: AlternativeResult, base: ProfileResult |
                         near=None if near is None else plan_of(study, near))
     except ConvergenceError:
         return None
+
+
+@dataclass
+class TrialMemo:
+    """The plans simulated for one study, by key (the plan's devices and thresholds,
+    whatever alternative tried it): in every scenario (``seen``) and in the screening
+    study alone (``screened``; None: unsolved). The searches of a sizing's alternatives
+    share it: ``both`` starts from another alternative's plan, whose neighbourhood that
+    alternative's search has simulated already."""
+
+    seen: dict[str, PlanEvaluation | None] = field(default_factory=dict)
+    screened: dict[str, PlanEvaluation | None] = field(default_factory=dict)
+    # a plan's key and a threshold offset [V] -> its net benefit (essize.sizing.band)
+    edges: dict[tuple[str, float], float | None] = field(default_factory=dict)
+
+    def key(self, study: Study, alt: AlternativeResult) -> str:
+        """The key of an alternative's plan: its devices and thresholds, not its name."""
+        return plan_of(study, alt).model_dump_json(exclude_none=True, exclude={"name"})
