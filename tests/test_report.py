@@ -432,3 +432,28 @@ def test_compare_and_sensitivity_tables_format_for_people() -> None:
     assert "180 : 220" in text
     assert "12,346 / 12,346" in text
     assert "e+" not in text
+
+
+def test_a_screening_says_so_and_the_network_loop_does_not(small_run) -> None:
+    """A plan sized on per-site profiles alone (here sizing.network_in_loop is empty) is
+    called a screening in the decision; one sized with the network in the loop is not, and
+    its tolerance band is stated."""
+    from types import SimpleNamespace
+
+    from essize.report.decision import _verification_words, decision_text
+
+    text = decision_text(small_run)
+    assert "was sized on per-site profiles alone (a screening" in text
+    assert "size it with the network in the loop before deciding" in text
+    v = {**small_run.sizing.verification, "network_in_loop": True, "iterations": 12,
+         "threshold_band": {"tolerance_v": 7.5, "net_benefit_eur_per_year": 100.0,
+                            "minus_edge_net_benefit_eur_per_year": 80.0,
+                            "plus_edge_net_benefit_eur_per_year": 60.0,
+                            "worst_net_benefit_eur_per_year": 60.0}}
+    words = " ".join(_verification_words(
+        SimpleNamespace(verification=v, best=small_run.sizing.best), recommended=True))
+    assert "per-site profiles alone" not in words
+    assert "sized with the network in the loop, 12 iterations" in words
+    assert "off by 7.5 V" in words
+    assert "it earns 80 and 60 EUR/yr" in words
+    assert "the best of that worst case, 60 EUR/yr" in words

@@ -139,6 +139,11 @@ def _verification_words(sizing: SizingResult, recommended: bool) -> list[str]:
                        "(the detail tables below) before committing to it.")
     else:
         out.append(text + ".")
+    if not v.get("network_in_loop"):
+        out.append(f"{plan[0].upper()}{plan[1:]} was sized on per-site profiles alone (a "
+                   f"screening: essize size --fast, or sizing.network_in_loop without "
+                   f"'{which}'), not with the network in the loop: it is not the network's "
+                   f"optimum; size it with the network in the loop before deciding.")
     band = v.get("threshold_band")
     if band and band["tolerance_v"] > 0:
         worst = band["worst_net_benefit_eur_per_year"]
