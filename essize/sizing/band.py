@@ -23,8 +23,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from essize.config import Study
-from essize.errors import ConvergenceError
-from essize.plans import PlanEvaluation, evaluate, plan_of
+from essize.plans import PlanEvaluation
 from essize.profiles import candidate_sites
 from essize.sizing.alternative import AlternativeResult
 from essize.sizing.thresholds import (
@@ -34,7 +33,13 @@ from essize.sizing.thresholds import (
     threshold_tolerance,
     threshold_trials,
 )
-from essize.sizing.trials import GAIN_TOL_EUR, Coupled, Iteration, TrialMemo
+from essize.sizing.trials import (
+    GAIN_TOL_EUR,
+    Coupled,
+    Iteration,
+    TrialMemo,
+    evaluate_or_none,
+)
 from essize.workers import map_runs
 
 if TYPE_CHECKING:
@@ -81,20 +86,14 @@ def _edge(study: Study, alt: AlternativeResult, offset_v: float) -> float | None
     thresholds = alt.thresholds or controller_thresholds(study)
     moved = dataclasses.replace(alt, thresholds=offset_thresholds(thresholds, -offset_v,
                                                                   span))
-    try:
-        return evaluate(study, plan_of(study, moved), None,
-                        sites=candidate_sites(study).iloc[:0],
-                        allow_below_no_load=True).net_benefit_eur_per_year
-    except ConvergenceError:
-        return None
+    ev = evaluate_or_none(study, moved, None, sites=candidate_sites(study).iloc[:0],
+                          allow_below_no_load=True)
+    return None if ev is None else ev.net_benefit_eur_per_year
 
 
 def _nominal(study: Study, alt: AlternativeResult) -> PlanEvaluation | None:
-    try:
-        return evaluate(study, plan_of(study, alt), None,
-                        sites=candidate_sites(study).iloc[:0])
-    except ConvergenceError:
-        return None
+    """The plan's evaluation at its thresholds as set (None: unsolved): a job."""
+    return evaluate_or_none(study, alt, None, sites=candidate_sites(study).iloc[:0])
 
 
 def _edges(study: Study, alts: list[AlternativeResult], offsets: tuple[float, ...],

@@ -85,13 +85,15 @@ def _pct(predicted: float, simulated: float) -> float:
 
 def evaluate_or_none(study: Study, alt: AlternativeResult, base: ProfileResult | None,
                      sites: pd.DataFrame | None = None,
-                     near: AlternativeResult | None = None) -> PlanEvaluation | None:
+                     near: AlternativeResult | None = None,
+                     allow_below_no_load: bool = False) -> PlanEvaluation | None:
     """The simulated evaluation of an alternative's plan (:func:`essize.plans.evaluate`,
-    ``base`` and ``sites`` as there; ``near``: an alternative whose plan is evaluate's
-    ``near``), None where the network cannot solve it."""
+    ``base``, ``sites`` and ``allow_below_no_load`` as there; ``near``: an alternative
+    whose plan is evaluate's ``near``), None where the network cannot solve it."""
     try:
         return evaluate(study, plan_of(study, alt), base, sites=sites,
-                        near=None if near is None else plan_of(study, near))
+                        near=None if near is None else plan_of(study, near),
+                        allow_below_no_load=allow_below_no_load)
     except ConvergenceError:
         return None
 
