@@ -457,3 +457,22 @@ def test_a_screening_says_so_and_the_network_loop_does_not(small_run) -> None:
     assert "off by 7.5 V" in words
     assert "it earns 80 and 60 EUR/yr" in words
     assert "the best of that worst case, 60 EUR/yr" in words
+
+
+def test_the_verification_table_says_screening_and_band(small_run) -> None:
+    """The verification table's notes: a screening called one; with the network in the
+    loop no such note, and the tolerance band's edges."""
+    from essize.report.decision import verification_table
+
+    v = small_run.sizing.verification
+    notes = " ".join(verification_table(v).notes)
+    assert "Sized on per-site profiles alone (a screening" in notes
+    looped = {**v, "network_in_loop": True, "iterations": 3, "iteration_log": [],
+              "threshold_band": {"tolerance_v": 7.5,
+                                 "minus_edge_net_benefit_eur_per_year": 1234.0,
+                                 "plus_edge_net_benefit_eur_per_year": 987.0}}
+    notes = " ".join(verification_table(looped).notes)
+    assert "per-site profiles alone" not in notes
+    assert "Sized with the network in the loop: 3 iterations" in notes
+    assert "Across the controllers' tolerance (7.5 V" in notes
+    assert "1,234 and 987 EUR/yr at the band's edges" in notes

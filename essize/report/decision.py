@@ -428,6 +428,18 @@ def verification_table(v: dict[str, Any]) -> fmt.Table | None:
 
             text = describe(v["local_search"])
             notes.append(text[:1].upper() + text[1:] + ".")
+    else:
+        notes.append("Sized on per-site profiles alone (a screening: essize size --fast, or "
+                     "sizing.network_in_loop without this alternative): not the network's "
+                     "optimum, not for a decision.")
+    band = v.get("threshold_band")
+    if band and band["tolerance_v"] > 0:
+        edges = [band["minus_edge_net_benefit_eur_per_year"],
+                 band["plus_edge_net_benefit_eur_per_year"]]
+        notes.append(f"Across the controllers' tolerance ({fmt.number(band['tolerance_v'], 'x_v')}"
+                     f" V, every threshold offset together): net benefit "
+                     + " and ".join(fmt.number(e, "x_eur") for e in edges)
+                     + " EUR/yr at the band's edges (thresholds lower, higher).")
     return fmt.Table(["Quantity", "Unit", "Predicted", "Simulated", "Difference [%]"], rows,
                      [False, False, True, True, True], notes,
                      f"Verification in the network: the {v['alternative']} plan")
