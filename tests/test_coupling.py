@@ -9,7 +9,7 @@ import json
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from essize.config import validate_study
@@ -323,6 +323,9 @@ def test_one_inverter_takes_from_both_sides(line) -> None:
 @settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(energy_cost=st.floats(300.0, 3000.0), power_cost=st.floats(10.0, 100.0),
        inverter_cost=st.floats(15.0, 150.0), price=st.floats(0.05, 0.25))
+# found by this test: both's thresholds moved for the tolerance band's worst case had left
+# it below the ess plan it started from
+@example(energy_cost=300.0, power_cost=10.0, inverter_cost=81.04276387830397, price=0.125)
 def test_both_is_never_below_ess_or_reversible_whatever_the_costs(
         energy_cost: float, power_cost: float, inverter_cost: float, price: float) -> None:
     """Over the costs and prices (hypothesis): ``both``, with the network in the loop, is

@@ -216,6 +216,7 @@ def couple(study: Study, name: str, start: AlternativeResult, labels: Labels,
     # a start from the network (another alternative's plan) is a candidate: the result is
     # never below it
     candidates: list[Coupled] = [best] if start_evaluation is not None else []
+    start_coupled = best if start_evaluation is not None else None
     log: list[Iteration] = []
     bar = as_progress(progress)
     loop = _Loop(study, name, labels, base, reference, econ, solver, stats, candidates, log,
@@ -240,6 +241,12 @@ def couple(study: Study, name: str, start: AlternativeResult, labels: Labels,
     if chosen is best:
         chosen = (_choose(candidates) if _settled(candidates, best)
                   else _latest(candidates, best))
+    if (start_coupled is not None and start_coupled.evaluation.net_benefit_eur_per_year
+            > chosen.evaluation.net_benefit_eur_per_year):
+        # the thresholds' tolerance band trades the figure as set for its worst case, so
+        # the plan can end below the start it was searched from: the start is a plan of
+        # this alternative too, and the result is never below it
+        chosen = dataclasses.replace(start_coupled)
     chosen.iterations = log
     chosen.search = search
     if any(s.inverter_kw > 0 or s.energy_kwh.sum() > 0
