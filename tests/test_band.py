@@ -59,10 +59,13 @@ def test_robust_thresholds_by_hand(monkeypatch) -> None:
     gains; it ends within its last step (1.25 V) of 800 V. The nominal figure falls from
     990 to 940 EUR/yr, the worst case rises from -2,000 to 890."""
     study = _study(5.0)
+    from essize.sizing import trials
+
     serial = lambda fn, items, min_work=0: [fn(*item) for item in items]  # noqa: E731
     monkeypatch.setattr(band, "map_runs", serial)
+    monkeypatch.setattr(trials, "map_runs", serial)
     monkeypatch.setattr(band, "_edge", lambda s, alt, off: _net(alt.thresholds[2] + off))
-    monkeypatch.setattr(band, "_nominal", lambda s, alt: SimpleNamespace(
+    monkeypatch.setattr(trials, "evaluate_trial", lambda s, alt, near=None: SimpleNamespace(
         net_benefit_eur_per_year=_net(alt.thresholds[2]), recovered_mwh_per_year=1.0))
     techs = tuple(study.sizing.technologies)
     site = dataclasses.replace(no_investment("S1", techs), inverter_kw=300.0)

@@ -41,18 +41,24 @@ def test_step_values_by_hand() -> None:
     np.testing.assert_allclose(delta, [1.02, 0.9, 1.02, 1.02, 1.02])
 
 
-@pytest.fixture(scope="module")
-def line():
-    """The sizing tests' small line, with inverters allowed at both substations and the
-    network in the loop."""
+def coupled_line_data() -> dict:
+    """The sizing tests' small line (a plain dict), with inverters allowed at both
+    substations, every alternative and the network in the loop, valued on the nominal net
+    benefit alone (tolerance 0), which the local optimality tests perturb (the
+    controllers' tolerance band: tests/test_band.py)."""
     d = small_line_data(network=True)
     d["sizing"]["inverter_sites"] = ["S1", "S2"]
     d["sizing"]["inverter"] = {"cost_eur_per_kw": 30.0}   # so that inverters pay here
     d["sizing"]["alternatives"] = ["none", "ess", "reversible", "both"]
-    # the nominal net benefit alone, which the local optimality tests here perturb (the
-    # controllers' tolerance band: tests/test_band.py)
     d["sizing"]["threshold_tolerance_v"] = 0.0
-    return validate_study(d)
+    return d
+
+
+@pytest.fixture(scope="module")
+def line():
+    """The sizing tests' small line, with inverters allowed at both substations and the
+    network in the loop."""
+    return validate_study(coupled_line_data())
 
 
 @pytest.fixture(scope="module")
@@ -262,7 +268,9 @@ def test_the_local_search_takes_what_a_trial_gains(line, sized, monkeypatch) -> 
         simulated.extend(plan_yaml(plan_of(line, alt)) for _, alt, *_ in jobs)
         return [fn(*job) for job in jobs]
 
-    monkeypatch.setattr(search, "map_runs", recording_map)
+    from essize.sizing import trials
+
+    monkeypatch.setattr(trials, "map_runs", recording_map)   # where the search's trials run
     found, end = search.local_search(line, start, {"B": (None, "B")}, log)
     value = found.evaluation.net_benefit_eur_per_year
     assert value > start.evaluation.net_benefit_eur_per_year + 50.0

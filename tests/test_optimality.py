@@ -16,7 +16,7 @@ from essize.config import validate_study
 from essize.errors import ConvergenceError
 from essize.plans import EssPlan, InverterPlan, Plan, evaluate, plan_of
 from essize.sizing.thresholds import threshold_range
-from tests.test_sizing import small_line_data
+from tests.test_coupling import coupled_line_data
 
 OPTIMAL_PCT = 1.0          # the issue's bound: no plan a search reaches is better by more
 FACTORS = (0.85, 1.15, 0.93, 1.07, 0.6, 1.4)    # none of the tool's (0.75, 1.25, ...)
@@ -29,14 +29,8 @@ SEED = 20261222
 def line():
     """The sizing tests' small line with an ESS allowed at each of its three stations,
     inverters at both substations and every alternative in the network loop."""
-    d = small_line_data(network=True)
+    d = coupled_line_data()       # the nominal net benefit, which this search compares
     d["sizing"]["ess_sites"] = ["A", "B", "C"]
-    d["sizing"]["inverter_sites"] = ["S1", "S2"]
-    d["sizing"]["inverter"] = {"cost_eur_per_kw": 30.0}
-    d["sizing"]["alternatives"] = ["none", "ess", "reversible", "both"]
-    # the nominal net benefit, which this search compares (the tolerance band's worst
-    # case: tests/test_band.py)
-    d["sizing"]["threshold_tolerance_v"] = 0.0
     return validate_study(d)
 
 

@@ -15,6 +15,16 @@ if TYPE_CHECKING:
     from essize.sizing import SizingResult
 
 
+def _finish(ax, labels: list[str], ylabel: str, title: str) -> None:
+    """A panel's alternatives on the x axis, its y label and title, thousands, the grid."""
+    category_ticks(ax, labels)
+    ax.set_xlabel("alternative")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=10)
+    thousands(ax)
+    ax.grid(True, axis="y", alpha=0.3)
+
+
 def alternatives_figure(sizing: SizingResult):
     """Per sizing alternative: capital [EUR] (left); annualised cost, annual saving and net
     benefit [EUR/yr] (right), the best marked; the net benefit the verification measured
@@ -32,12 +42,7 @@ def alternatives_figure(sizing: SizingResult):
     for xi, v in zip(x, cap, strict=True):
         ax1.annotate(f"{v:,.0f}", (xi, v), xytext=(0, 2), textcoords="offset points",
                      ha="center", fontsize=7)
-    category_ticks(ax1, labels)
-    ax1.set_xlabel("alternative")
-    ax1.set_ylabel("capital [EUR]")
-    ax1.set_title("Capital", fontsize=10)
-    thousands(ax1)
-    ax1.grid(True, axis="y", alpha=0.3)
+    _finish(ax1, labels, "capital [EUR]", "Capital")
     series = (("annualised cost", [a.annualised_cost_eur for a in alts], "tab:red"),
               ("annual saving", [a.annual_saving_eur for a in alts], "tab:green"),
               ("net benefit", [a.net_benefit_eur for a in alts], "tab:blue"))
@@ -54,12 +59,8 @@ def alternatives_figure(sizing: SizingResult):
         ax2.plot(x[i] + 0.45, float(sim), "D", color="k", markersize=7,
                  label="net benefit in the network (verification)")
     ax2.axhline(0.0, color="k", linewidth=0.6)
-    category_ticks(ax2, labels)
-    ax2.set_xlabel("alternative")
-    ax2.set_ylabel("cost, saving, benefit [EUR/yr]")
-    ax2.set_title("Per year: net benefit = annual saving - annualised cost", fontsize=10)
-    thousands(ax2)
-    ax2.grid(True, axis="y", alpha=0.3)
+    _finish(ax2, labels, "cost, saving, benefit [EUR/yr]",
+            "Per year: net benefit = annual saving - annualised cost")
     ax2.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     values = [cap, *(v for _, v, _ in series)]
     for ax, vals in ((ax1, values[:1]), (ax2, values[1:])):

@@ -23,8 +23,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from essize.config import Study
-from essize.plans import PlanEvaluation
-from essize.profiles import candidate_sites
 from essize.sizing.alternative import AlternativeResult
 from essize.sizing.thresholds import (
     controller_thresholds,
@@ -33,13 +31,7 @@ from essize.sizing.thresholds import (
     threshold_tolerance,
     threshold_trials,
 )
-from essize.sizing.trials import (
-    GAIN_TOL_EUR,
-    Coupled,
-    Iteration,
-    TrialMemo,
-    evaluate_or_none,
-)
+from essize.sizing.trials import GAIN_TOL_EUR, Coupled, Iteration, TrialMemo, evaluate_trial
 from essize.workers import map_runs
 
 if TYPE_CHECKING:
@@ -86,14 +78,8 @@ def _edge(study: Study, alt: AlternativeResult, offset_v: float) -> float | None
     thresholds = alt.thresholds or controller_thresholds(study)
     moved = dataclasses.replace(alt, thresholds=offset_thresholds(thresholds, -offset_v,
                                                                   span))
-    ev = evaluate_or_none(study, moved, None, sites=candidate_sites(study).iloc[:0],
-                          allow_below_no_load=True)
+    ev = evaluate_trial(study, moved, allow_below_no_load=True)
     return None if ev is None else ev.net_benefit_eur_per_year
-
-
-def _nominal(study: Study, alt: AlternativeResult) -> PlanEvaluation | None:
-    """The plan's evaluation at its thresholds as set (None: unsolved): a job."""
-    return evaluate_or_none(study, alt, None, sites=candidate_sites(study).iloc[:0])
 
 
 def _edges(study: Study, alts: list[AlternativeResult], offsets: tuple[float, ...],
@@ -143,11 +129,7 @@ def robust_thresholds(study: Study, best: Coupled, labels: Labels, log: list[Ite
         trials = threshold_trials(current.alternative, labels, span, step)
         if not trials:
             break
-        keys = [memo.key(study, t) for t in trials]
-        todo = {k: t for k, t in zip(keys, trials, strict=True) if k not in memo.seen}
-        memo.seen.update(zip(todo, map_runs(_nominal, [(study, t) for t in todo.values()]),
-                             strict=True))
-        evs = [memo.seen[k] for k in keys]
+        evs, _ = memo.evaluated(study, trials)
         edges = _edges(study, trials, (-tol, tol), memo)
         bands = [Band(tol, ev.net_benefit_eur_per_year, edges[2 * k], edges[2 * k + 1])
                  if ev is not None else None for k, ev in enumerate(evs)]

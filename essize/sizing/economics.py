@@ -117,15 +117,24 @@ class Economics:
         if inverter_kw > 0:
             out.append(Outlay(self.capex_inv * inverter_kw, self.inverter_life))
         for tech, e_kwh, p_kw, discharged_kwh in ess:
-            cal, nw = self.life[tech] if self.life is not None else (
-                1.0 / max(self.a_e[tech] / self.capex_e[tech], 1e-12)
-                if self.capex_e[tech] > 0 else 1.0, math.inf)
+            cal, nw = self._lives(tech)
             if p_kw > 0 and self.capex_p[tech] > 0:
                 out.append(Outlay(self.capex_p[tech] * p_kw, cal))
             if e_kwh > 0 and self.capex_e[tech] > 0:
                 years = cal if discharged_kwh <= 0 else min(cal, nw * e_kwh / discharged_kwh)
                 out.append(Outlay(self.capex_e[tech] * e_kwh, years))
         return out
+
+    def _lives(self, tech: str) -> tuple[float, float]:
+        """A technology's calendar life [yr] and full cycles of its window (``life``);
+        economics built without lives (by hand) have no cycle limit and the calendar life
+        their energy part's annual cost implies undiscounted, capital / annual cost."""
+        if self.life is not None:
+            return self.life[tech]
+        a_e, c_e = self.a_e[tech], self.capex_e[tech]
+        if c_e <= 0:
+            return 1.0, math.inf
+        return (min(c_e / a_e, 1e12) if a_e > 0 else 1e12), math.inf
 
     def payback_years(self, outlays: list[Outlay], saving_eur: float, om_eur: float
                       ) -> float | None:

@@ -85,7 +85,6 @@ import numpy as np
 
 from essize.config import Study, Technology, study_with
 from essize.plans import PlanEvaluation
-from essize.profiles import candidate_sites
 from essize.progress import NO_PROGRESS, Progress
 from essize.sizing.alternative import AlternativeResult
 from essize.sizing.probe import MIN_PROBE_KW, PROBE_SECONDS, Labels
@@ -97,9 +96,8 @@ from essize.sizing.trials import (
     Coupled,
     Iteration,
     TrialMemo,
-    evaluate_or_none,
+    evaluate_trial,
 )
-from essize.workers import map_runs
 
 SEARCH_STEP = 0.25        # the first relative change of a size [-]
 SEARCH_MAX_STEP = 0.5     # ... doubled after a round that gains, up to this [-]
@@ -188,19 +186,22 @@ def combined_moves(alt: AlternativeResult, labels: Labels, techs: tuple[Technolo
     """``n`` combined moves around ``alt``: each two or three of the compass search's
     single changes (:func:`neighbours`, :func:`threshold_trials`) at once, of sites or
     thresholds apart, each at a relative step drawn from ``COMBINED_STEPS``."""
+    singles = {f: [(t, _changes(alt, t)) for t in
+                   neighbours(alt, labels, f, techs, power_alone=True) + threshold_trials(
+                       alt, labels, span, THRESHOLD_STEP * (span[1] - span[0]) * f
+                       / SEARCH_STEP)]
+               for f in COMBINED_STEPS}
     out = []
     for _ in range(n):
         picks: list[AlternativeResult] = []
         touched: set[str] = set()
         for _ in range(int(rng.integers(2, 4))):
             f = float(rng.choice(COMBINED_STEPS))
-            singles = neighbours(alt, labels, f, techs, power_alone=True) + threshold_trials(
-                alt, labels, span, THRESHOLD_STEP * (span[1] - span[0]) * f / SEARCH_STEP)
-            free = [t for t in singles if not (_changes(alt, t) & touched)]
+            free = [(t, changes) for t, changes in singles[f] if not changes & touched]
             if not free:
                 break
-            pick = free[int(rng.integers(len(free)))]
-            touched |= _changes(alt, pick)
+            pick, changes = free[int(rng.integers(len(free)))]
+            touched |= changes
             picks.append(pick)
         if len(picks) >= 2:
             out.append(merged(alt, picks))
@@ -214,17 +215,6 @@ def _changes(alt: AlternativeResult, trial: AlternativeResult) -> set[str]:
         out |= {f"threshold {k}" for k, (a, b) in enumerate(
             zip(alt.thresholds, trial.thresholds, strict=True)) if a != b}
     return out
-
-
-def _trial(study: Study, alt: AlternativeResult, near: AlternativeResult | None = None
-           ) -> PlanEvaluation | None:
-    """The simulated evaluation of a trial plan (None where the network cannot solve
-    it), against the study's own network without devices and without per-site profiles
-    (the figures do not depend on them): a job for the local cores. ``near``: the plan
-    the trial perturbs, whose steps an inverter trial shares where they solve it too
-    (:func:`essize.plans.evaluate`)."""
-    return evaluate_or_none(study, alt, None, sites=candidate_sites(study).iloc[:0],
-                            near=near)
 
 
 def screening_study(study: Study) -> Study | None:
@@ -328,15 +318,12 @@ class _Trials:
         """The plans' evaluations (in the screening study alone if ``screening``), those
         not yet simulated simulated together on the local cores."""
         on, store = (self.screen, self.screened) if screening else (self.study, self.seen)
-        keys = [self.key(alt) for alt in alts]
-        todo = {k: alt for k, alt in zip(keys, alts, strict=True) if k not in store}
-        done = map_runs(_trial, [(on, alt, near) for alt in todo.values()])
-        store.update(zip(todo, done, strict=True))
+        evs, new = self.memo.evaluated(self.study, alts, store, on, near)
         if screening:
-            self.simulated_screened += len(todo)
+            self.simulated_screened += new
         else:
-            self.simulated += len(todo)
-        return [store[k] for k in keys]
+            self.simulated += new
+        return evs
 
     def shortlist(self, current: Coupled, trials: list[AlternativeResult],
                   keep: int = SCREEN_KEEP) -> list[AlternativeResult]:
@@ -363,8 +350,7 @@ class _Trials:
         several = combined(alt, [trials[j] for _, j in gains])
         return kept + ([several] if several is not None else [])
 
-    def best_of(self, current: Coupled, trials: list[AlternativeResult], tol: float
-                ) -> Coupled | None:
+    def best_of(self, current: Coupled, trials: list[AlternativeResult]) -> Coupled | None:
         """The best of the trials simulated in every scenario, and of the plan with every
         site's best improving change at once; None if none solves."""
         alt = current.alternative
@@ -419,7 +405,7 @@ def local_search(study: Study, best: Coupled, labels: Labels, log: list[Iteratio
         # the plan found, simulated afresh: its trial shared steps with the plan before
         # it (equal to the solver's tolerance; a plan with storage shares none), its
         # evaluation must not depend on that
-        fresh = _trial(study, current.alternative)
+        fresh = evaluate_trial(study, current.alternative)
         if fresh is not None:
             current = Coupled(current.alternative, fresh)
     return current, SearchEnd(rounds, gains, converged, f, done.simulated,
@@ -448,7 +434,7 @@ def _compass(done: _Trials, best: Coupled, labels: Labels, techs: tuple[Technolo
             trials = done.shortlist(current, trials)
         top = current.evaluation.net_benefit_eur_per_year
         tol = max(GAIN_TOL * abs(top), GAIN_TOL_EUR)
-        pick = done.best_of(current, trials, tol)
+        pick = done.best_of(current, trials)
         better = pick is not None and pick.evaluation.net_benefit_eur_per_year > top + tol
         if pick is not None:
             log.append(Iteration(0.0, better, math.nan, pick.evaluation.recovered_mwh_per_year,

@@ -17,7 +17,9 @@ from typing import TYPE_CHECKING, Any
 from essize.config import Study
 from essize.errors import ConvergenceError
 from essize.plans import PlanEvaluation, evaluate, plan_of
+from essize.profiles import candidate_sites
 from essize.sizing.alternative import AlternativeResult
+from essize.workers import map_runs
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -98,6 +100,18 @@ def evaluate_or_none(study: Study, alt: AlternativeResult, base: ProfileResult |
         return None
 
 
+def evaluate_trial(study: Study, alt: AlternativeResult,
+                   near: AlternativeResult | None = None,
+                   allow_below_no_load: bool = False) -> PlanEvaluation | None:
+    """The simulated evaluation of a trial plan (None where the network cannot solve
+    it), against the study's own network without devices and without per-site profiles
+    (the figures do not depend on them): a job for the local cores. ``near``: the plan
+    the trial perturbs, whose steps an inverter trial shares where they solve it too
+    (:func:`essize.plans.evaluate`); ``allow_below_no_load`` as there."""
+    return evaluate_or_none(study, alt, None, sites=candidate_sites(study).iloc[:0],
+                            near=near, allow_below_no_load=allow_below_no_load)
+
+
 @dataclass
 class TrialMemo:
     """The plans simulated for one study, by key (the plan's devices and thresholds,
@@ -114,3 +128,17 @@ class TrialMemo:
     def key(self, study: Study, alt: AlternativeResult) -> str:
         """The key of an alternative's plan: its devices and thresholds, not its name."""
         return plan_of(study, alt).model_dump_json(exclude_none=True, exclude={"name"})
+
+    def evaluated(self, study: Study, alts: list[AlternativeResult],
+                  store: dict[str, PlanEvaluation | None] | None = None,
+                  on: Study | None = None, near: AlternativeResult | None = None
+                  ) -> tuple[list[PlanEvaluation | None], int]:
+        """The plans' evaluations in ``on`` (default ``study``), kept in ``store``
+        (default ``seen``), those not kept yet simulated together on the local cores
+        (:func:`evaluate_trial`, ``near`` as there); and how many were simulated."""
+        store = self.seen if store is None else store
+        keys = [self.key(study, alt) for alt in alts]
+        todo = {k: alt for k, alt in zip(keys, alts, strict=True) if k not in store}
+        done = map_runs(evaluate_trial, [(on or study, alt, near) for alt in todo.values()])
+        store.update(zip(todo, done, strict=True))
+        return [store[k] for k in keys], len(todo)
